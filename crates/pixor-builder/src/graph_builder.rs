@@ -1,0 +1,157 @@
+//! Building a [`Graph`] layer by layer, initializing each layer's parameters as it is added.
+
+use crate::ir::{infer_shape, Conv, ConvTranspose, Graph, MaxPool, Node, NodeId, Op, Shape};
+use crate::params::{kaiming_normal, Tensor};
+use crate::BuildError;
+
+/// PyTorch's BatchNorm2d default.
+pub const BN_EPSILON: f32 = 1e-5;
+
+pub struct GraphBuilder {
+    graph: Graph,
+    seed: u64,
+}
+
+impl GraphBuilder {
+    pub fn new(seed: u64) -> Self {
+        GraphBuilder { graph: Graph::default(), seed }
+    }
+
+    pub fn shape(&self, id: NodeId) -> Shape {
+        self.graph.nodes[id].shape
+    }
+
+    pub fn input(&mut self, name: &str, shape: Shape) -> NodeId {
+        self.graph.nodes.push(Node { name: name.into(), op: Op::Input, inputs: vec![], shape });
+        self.graph.nodes.len() - 1
+    }
+
+    /// Adds a node, creating and initializing its parameters: convolution weights
+    /// Kaiming-normal, biases zero, BatchNorm the identity (weight 1, bias 0, mean 0, var 1).
+    pub fn add(&mut self, name: &str, op: Op, inputs: &[NodeId]) -> Result<NodeId, BuildError> {
+        if self.graph.node_id(name).is_some() {
+            return Err(BuildError::Shape { node: name.into(), op: op.onnx_type(), detail: "duplicate node name".into() });
+        }
+        let shapes: Vec<Shape> = inputs.iter().map(|&i| self.graph.nodes[i].shape).collect();
+        if let Some(first) = shapes.first() {
+            for (suffix, shape) in op.param_specs(first) {
+                let pname = format!("{name}.{suffix}");
+                let tensor = match (suffix, &op) {
+                    ("weight", Op::Conv(_) | Op::ConvTranspose(_)) => kaiming_normal(shape, self.seed, &pname),
+                    ("weight" | "running_var", Op::BatchNorm { .. }) => Tensor::filled(shape, 1.0),
+                    _ => Tensor::zeros(shape),
+                };
+                self.graph.params.insert(pname, tensor);
+            }
+        }
+        let shape = infer_shape(name, &op, &shapes, &self.graph.params)?;
+        self.graph.nodes.push(Node { name: name.into(), op, inputs: inputs.to_vec(), shape });
+        Ok(self.graph.nodes.len() - 1)
+    }
+
+    /// A square convolution with symmetric padding `pad`.
+    pub fn conv(&mut self, name: &str, x: NodeId, out: usize, kernel: usize, stride: usize, pad: usize, bias: bool) -> Result<NodeId, BuildError> {
+        let op = Op::Conv(Conv { out_channels: out, kernel: [kernel; 2], stride: [stride; 2], pads: [pad; 4], bias });
+        self.add(name, op, &[x])
+    }
+
+    pub fn batch_norm(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
+        self.add(name, Op::BatchNorm { epsilon: BN_EPSILON }, &[x])
+    }
+
+    pub fn relu(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
+        self.add(name, Op::Relu, &[x])
+    }
+
+    pub fn sum(&mut self, name: &str, a: NodeId, b: NodeId) -> Result<NodeId, BuildError> {
+        self.add(name, Op::Add, &[a, b])
+    }
+
+    /// A 2×2 stride-2 max pool; an odd side is padded at its end so that no input row
+    /// is lost (what PyTorch calls `ceil_mode`, written with explicit pads).
+    pub fn max_pool2(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
+        let s = self.shape(x);
+        let pads = [0, 0, s[2] % 2, s[3] % 2];
+        self.add(name, Op::MaxPool(MaxPool { kernel: [2, 2], stride: [2, 2], pads }), &[x])
+    }
+
+    /// A square transposed convolution whose output is exactly `target` (H, W).
+    ///
+    /// Padding is chosen as PyTorch's `padding = kernel / 2` with `output_padding`
+    /// where that reaches the target; otherwise the end padding is adjusted (ONNX
+    /// allows asymmetric pads). Pads and output_padding are always written explicitly.
+    pub fn conv_transpose_to(&mut self, name: &str, x: NodeId, out: usize, kernel: usize, stride: usize, target: [usize; 2]) -> Result<NodeId, BuildError> {
+        let input = self.shape(x);
+        let begin = kernel / 2;
+        let mut pads = [begin, begin, begin, begin];
+        let mut output_padding = [0; 2];
+        for axis in 0..2 {
+            let full = (input[2 + axis].max(1) - 1) * stride + kernel;
+            // target = full - begin - end + output_padding, with 0 <= output_padding < stride.
+            let excess = full as i64 - (begin + target[axis]) as i64; // = end - output_padding
+            let (begin_i, stride_i) = (begin as i64, stride as i64);
+            let (end, op) = if (0..stride_i).contains(&(begin_i - excess)) {
+                (begin_i, begin_i - excess)
+            } else if excess >= 0 {
+                (excess, 0)
+            } else if -excess < stride_i {
+                (0, -excess)
+            } else {
+                return Err(BuildError::Shape {
+                    node: name.into(),
+                    op: "ConvTranspose",
+                    detail: format!("cannot upsample {input:?} to {target:?} with kernel {kernel} stride {stride}"),
+                });
+            };
+            let (end, op) = (end as usize, op as usize);
+            pads[2 + axis] = end;
+            output_padding[axis] = op;
+        }
+        let op = Op::ConvTranspose(ConvTranspose { out_channels: out, kernel: [kernel; 2], stride: [stride; 2], pads, output_padding, bias: true });
+        let id = self.add(name, op, &[x])?;
+        let got = self.shape(id);
+        if [got[2], got[3]] != target {
+            return Err(BuildError::Shape { node: name.into(), op: "ConvTranspose", detail: format!("reached {got:?}, wanted {target:?}") });
+        }
+        Ok(id)
+    }
+
+    pub fn output(&mut self, name: &str, node: NodeId) {
+        self.graph.outputs.push((name.into(), node));
+    }
+
+    pub fn finish(self) -> Graph {
+        self.graph
+    }
+
+    pub fn params_mut(&mut self) -> &mut crate::params::Params {
+        &mut self.graph.params
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conv_transpose_solver_prefers_pytorch_padding() {
+        let mut b = GraphBuilder::new(0);
+        let x = b.input("x", [1, 128, 100, 88]);
+        let d = b.conv_transpose_to("d", x, 96, 3, 2, [200, 175]).unwrap();
+        let Op::ConvTranspose(c) = &b.graph.nodes[d].op else { unreachable!() };
+        assert_eq!((c.pads, c.output_padding), ([1, 1, 1, 1], [1, 0]));
+        // 63 -> 125 and 62 -> 125 both reachable; the second needs asymmetric pads.
+        let y = b.input("y", [1, 8, 25, 62]);
+        let e = b.conv_transpose_to("e", y, 4, 3, 2, [50, 125]).unwrap();
+        assert_eq!(b.shape(e), [1, 4, 50, 125]);
+        assert!(b.conv_transpose_to("f", y, 4, 3, 2, [50, 200]).is_err());
+    }
+
+    #[test]
+    fn odd_pooling_pads_the_end() {
+        let mut b = GraphBuilder::new(0);
+        let x = b.input("x", [1, 8, 50, 125]);
+        let p = b.max_pool2("p", x).unwrap();
+        assert_eq!(b.shape(p), [1, 8, 25, 63]);
+    }
+}

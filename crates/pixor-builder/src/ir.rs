@@ -1,0 +1,377 @@
+//! The typed graph IR: nodes, their ops, and shape inference whose errors name the node.
+
+use crate::params::Params;
+use crate::BuildError;
+
+/// A 4-D activation shape, NCHW (batch is always 1 in PIXOR).
+pub type Shape = [usize; 4];
+
+pub type NodeId = usize;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Conv {
+    pub out_channels: usize,
+    pub kernel: [usize; 2],
+    pub stride: [usize; 2],
+    /// ONNX order: [top, left, bottom, right].
+    pub pads: [usize; 4],
+    pub bias: bool,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvTranspose {
+    pub out_channels: usize,
+    pub kernel: [usize; 2],
+    pub stride: [usize; 2],
+    /// ONNX order: [top, left, bottom, right].
+    pub pads: [usize; 4],
+    pub output_padding: [usize; 2],
+    pub bias: bool,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaxPool {
+    pub kernel: [usize; 2],
+    pub stride: [usize; 2],
+    pub pads: [usize; 4],
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Op {
+    Input,
+    Conv(Conv),
+    ConvTranspose(ConvTranspose),
+    BatchNorm { epsilon: f32 },
+    Relu,
+    Sigmoid,
+    Add,
+    /// Concatenation along channels.
+    Concat,
+    MaxPool(MaxPool),
+}
+
+impl Op {
+    /// The ONNX operator this op is written as.
+    pub fn onnx_type(&self) -> &'static str {
+        match self {
+            Op::Input => "Input",
+            Op::Conv(_) => "Conv",
+            Op::ConvTranspose(_) => "ConvTranspose",
+            Op::BatchNorm { .. } => "BatchNormalization",
+            Op::Relu => "Relu",
+            Op::Sigmoid => "Sigmoid",
+            Op::Add => "Add",
+            Op::Concat => "Concat",
+            Op::MaxPool(_) => "MaxPool",
+        }
+    }
+
+    /// The parameters this op owns, as (suffix appended to the node name, shape),
+    /// in the order ONNX takes them as inputs.
+    pub fn param_specs(&self, input: &Shape) -> Vec<(&'static str, Vec<usize>)> {
+        let c_in = input[1];
+        match self {
+            Op::Conv(c) => {
+                let mut v = vec![("weight", vec![c.out_channels, c_in, c.kernel[0], c.kernel[1]])];
+                if c.bias {
+                    v.push(("bias", vec![c.out_channels]));
+                }
+                v
+            }
+            Op::ConvTranspose(c) => {
+                let mut v = vec![("weight", vec![c_in, c.out_channels, c.kernel[0], c.kernel[1]])];
+                if c.bias {
+                    v.push(("bias", vec![c.out_channels]));
+                }
+                v
+            }
+            Op::BatchNorm { .. } => BN_SUFFIXES.iter().map(|s| (*s, vec![c_in])).collect(),
+            _ => vec![],
+        }
+    }
+
+    fn arity(&self) -> std::ops::RangeInclusive<usize> {
+        match self {
+            Op::Input => 0..=0,
+            Op::Add => 2..=2,
+            Op::Concat => 1..=usize::MAX,
+            _ => 1..=1,
+        }
+    }
+}
+
+/// BatchNormalization parameters in ONNX input order, named as PyTorch names them.
+pub const BN_SUFFIXES: [&str; 4] = ["weight", "bias", "running_mean", "running_var"];
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Node {
+    /// Unique; also the prefix of the node's parameter names (`<name>.weight`).
+    pub name: String,
+    pub op: Op,
+    pub inputs: Vec<NodeId>,
+    pub shape: Shape,
+}
+
+impl Node {
+    pub fn param_names(&self, graph: &Graph) -> Vec<String> {
+        match self.inputs.first() {
+            Some(&i) => self
+                .op
+                .param_specs(&graph.nodes[i].shape)
+                .into_iter()
+                .map(|(suffix, _)| format!("{}.{suffix}", self.name))
+                .collect(),
+            None => vec![],
+        }
+    }
+}
+
+/// A PIXOR network: nodes in topological order, named outputs, parameters.
+#[derive(Clone, Debug, Default)]
+pub struct Graph {
+    pub nodes: Vec<Node>,
+    pub outputs: Vec<(String, NodeId)>,
+    pub params: Params,
+}
+
+fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
+    BuildError::Shape { node: node.to_string(), op: op.onnx_type(), detail }
+}
+
+fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option<usize> {
+    let padded = input + pad;
+    (padded >= kernel && stride > 0).then(|| (padded - kernel) / stride + 1)
+}
+
+/// Output shape of `op` named `node` applied to `inputs`, checking the parameters'
+/// shapes in `params` where the op has any.
+pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Result<Shape, BuildError> {
+    if !op.arity().contains(&inputs.len()) {
+        return Err(shape_error(node, op, format!("takes {:?} inputs, got {}", op.arity(), inputs.len())));
+    }
+    if let Some(first) = inputs.first() {
+        for (suffix, expected) in op.param_specs(first) {
+            let name = format!("{node}.{suffix}");
+            match params.get(&name) {
+                None => return Err(shape_error(node, op, format!("parameter {name} is missing"))),
+                Some(t) if t.shape != expected => {
+                    return Err(shape_error(
+                        node,
+                        op,
+                        format!("parameter {name} has shape {:?} but input {first:?} needs {expected:?}", t.shape),
+                    ))
+                }
+                Some(_) => {}
+            }
+        }
+    }
+    let spatial = |x: &Shape, k: [usize; 2], s: [usize; 2], p: [usize; 4]| -> Result<[usize; 2], BuildError> {
+        match (spatial_out(x[2], k[0], s[0], p[0] + p[2]), spatial_out(x[3], k[1], s[1], p[1] + p[3])) {
+            (Some(h), Some(w)) => Ok([h, w]),
+            _ => Err(shape_error(node, op, format!("kernel {k:?} with pads {p:?} does not fit input {x:?}"))),
+        }
+    };
+    let shape = match op {
+        Op::Input => return Err(shape_error(node, op, "an input has no inferred shape".into())),
+        Op::Conv(c) => {
+            let [h, w] = spatial(&inputs[0], c.kernel, c.stride, c.pads)?;
+            [inputs[0][0], c.out_channels, h, w]
+        }
+        Op::MaxPool(p) => {
+            let [h, w] = spatial(&inputs[0], p.kernel, p.stride, p.pads)?;
+            [inputs[0][0], inputs[0][1], h, w]
+        }
+        Op::ConvTranspose(c) => {
+            let x = &inputs[0];
+            let mut hw = [0; 2];
+            for axis in 0..2 {
+                let full = (x[2 + axis].max(1) - 1) * c.stride[axis] + c.kernel[axis] + c.output_padding[axis];
+                let pads = c.pads[axis] + c.pads[axis + 2];
+                if c.output_padding[axis] >= c.stride[axis] || full <= pads {
+                    return Err(shape_error(
+                        node,
+                        op,
+                        format!(
+                            "output_padding {:?} and pads {:?} are invalid for stride {:?} on input {x:?}",
+                            c.output_padding, c.pads, c.stride
+                        ),
+                    ));
+                }
+                hw[axis] = full - pads;
+            }
+            [x[0], c.out_channels, hw[0], hw[1]]
+        }
+        Op::BatchNorm { .. } | Op::Relu | Op::Sigmoid => inputs[0],
+        Op::Add => {
+            if inputs[0] != inputs[1] {
+                return Err(shape_error(node, op, format!("operand shapes differ: {:?} and {:?}", inputs[0], inputs[1])));
+            }
+            inputs[0]
+        }
+        Op::Concat => {
+            let mut out = inputs[0];
+            for s in &inputs[1..] {
+                if (s[0], s[2], s[3]) != (out[0], out[2], out[3]) {
+                    return Err(shape_error(
+                        node,
+                        op,
+                        format!("inputs {:?} and {s:?} differ outside the channel axis", inputs[0]),
+                    ));
+                }
+                out[1] += s[1];
+            }
+            out
+        }
+    };
+    Ok(shape)
+}
+
+impl Graph {
+    pub fn node_id(&self, name: &str) -> Option<NodeId> {
+        self.nodes.iter().position(|n| n.name == name)
+    }
+
+    pub fn input_shape(&self) -> Shape {
+        self.nodes.iter().find(|n| n.op == Op::Input).map(|n| n.shape).unwrap_or_default()
+    }
+
+    pub fn output_shape(&self, name: &str) -> Option<Shape> {
+        self.outputs.iter().find(|(n, _)| n == name).map(|(_, id)| self.nodes[*id].shape)
+    }
+
+    /// Re-runs shape inference over the whole graph, refreshing each node's shape;
+    /// used after passes and after reading a graph from a file.
+    pub fn infer_all(&mut self) -> Result<(), BuildError> {
+        for id in 0..self.nodes.len() {
+            let node = &self.nodes[id];
+            if node.op == Op::Input {
+                continue;
+            }
+            if let Some(&bad) = node.inputs.iter().find(|&&i| i >= id) {
+                return Err(shape_error(&node.name, &node.op, format!("input {bad} is not computed before it")));
+            }
+            let inputs: Vec<Shape> = node.inputs.iter().map(|&i| self.nodes[i].shape).collect();
+            let shape = infer_shape(&node.name, &node.op, &inputs, &self.params)?;
+            self.nodes[id].shape = shape;
+        }
+        Ok(())
+    }
+
+    /// Ids of the nodes that read node `id`'s output.
+    pub fn consumers(&self, id: NodeId) -> Vec<NodeId> {
+        (0..self.nodes.len()).filter(|&n| self.nodes[n].inputs.contains(&id)).collect()
+    }
+
+    /// Multiply-accumulates of one forward pass (convolutions only).
+    pub fn macs(&self) -> u64 {
+        self.nodes
+            .iter()
+            .map(|n| {
+                let input = n.inputs.first().map(|&i| self.nodes[i].shape).unwrap_or_default();
+                let elems = |s: &Shape| s.iter().map(|&d| d as u64).product::<u64>();
+                match &n.op {
+                    Op::Conv(c) => elems(&n.shape) * (input[1] * c.kernel[0] * c.kernel[1]) as u64,
+                    Op::ConvTranspose(c) => elems(&input) * (c.out_channels * c.kernel[0] * c.kernel[1]) as u64,
+                    _ => 0,
+                }
+            })
+            .sum()
+    }
+
+    /// Count of trainable parameters: everything but BatchNorm running statistics.
+    pub fn trainable_parameter_count(&self) -> usize {
+        self.params.iter().filter(|(name, _)| !crate::params::is_running_stat(name)).map(|(_, t)| t.len()).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Tensor;
+
+    fn conv(out: usize, k: usize, s: usize, p: usize) -> Op {
+        Op::Conv(Conv { out_channels: out, kernel: [k; 2], stride: [s; 2], pads: [p; 4], bias: false })
+    }
+
+    fn params_with(name: &str, shape: Vec<usize>) -> Params {
+        let mut p = Params::default();
+        p.insert(name.into(), Tensor::zeros(shape));
+        p
+    }
+
+    #[test]
+    fn conv_shapes_follow_the_onnx_formula() {
+        let p = params_with("c.weight", vec![24, 32, 3, 3]);
+        assert_eq!(infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 800, 700]], &p).unwrap(), [1, 24, 400, 350]);
+        assert_eq!(infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 175, 175]], &p).unwrap(), [1, 24, 88, 88]);
+    }
+
+    #[test]
+    fn conv_transpose_reaches_the_lateral_size() {
+        let op = Op::ConvTranspose(ConvTranspose {
+            out_channels: 96,
+            kernel: [3, 3],
+            stride: [2, 2],
+            pads: [1, 1, 1, 1],
+            output_padding: [1, 0],
+            bias: true,
+        });
+        let mut p = params_with("d.weight", vec![128, 96, 3, 3]);
+        p.insert("d.bias".into(), Tensor::zeros(vec![96]));
+        assert_eq!(infer_shape("d", &op, &[[1, 128, 100, 88]], &p).unwrap(), [1, 96, 200, 175]);
+    }
+
+    #[test]
+    fn errors_name_the_node_and_the_shapes() {
+        let p = params_with("backbone.conv1.weight", vec![32, 36, 3, 3]);
+        let err = infer_shape("backbone.conv1", &conv(32, 3, 1, 1), &[[1, 38, 800, 700]], &p).unwrap_err().to_string();
+        assert!(err.contains("backbone.conv1") && err.contains("[32, 36, 3, 3]") && err.contains("[32, 38, 3, 3]"), "{err}");
+
+        let err = infer_shape("p5", &Op::Add, &[[1, 128, 100, 88], [1, 128, 100, 87]], &Params::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("p5") && err.contains("Add") && err.contains("[1, 128, 100, 87]"), "{err}");
+
+        let err = infer_shape("tiny", &Op::MaxPool(MaxPool { kernel: [5, 5], stride: [1, 1], pads: [0; 4] }), &[[1, 4, 3, 3]], &Params::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("tiny") && err.contains("[1, 4, 3, 3]"), "{err}");
+
+        let err = infer_shape("c", &conv(32, 3, 1, 1), &[[1, 36, 8, 8]], &Params::default()).unwrap_err().to_string();
+        assert!(err.contains("c.weight is missing"), "{err}");
+    }
+
+    #[test]
+    fn concat_adds_channels_and_checks_the_rest() {
+        let p = Params::default();
+        assert_eq!(infer_shape("cat", &Op::Concat, &[[1, 1, 4, 5], [1, 6, 4, 5]], &p).unwrap(), [1, 7, 4, 5]);
+        assert!(infer_shape("cat", &Op::Concat, &[[1, 1, 4, 5], [1, 6, 4, 6]], &p).is_err());
+    }
+}
+
+impl Graph {
+    /// Gives every BatchNorm non-trivial statistics (β, μ in [−0.2, 0.2), σ² in
+    /// [0.5, 1.5)), deterministic by seed: a freshly initialized BN is the identity,
+    /// which would let a wrong folding or a swapped input order pass unnoticed. γ is
+    /// in [0.5, 1.5), but in [0.1, 0.3) on a BN that ends a residual branch (feeds an
+    /// Add), as zero-init-residual schemes do, so the untrained net's activations stay
+    /// of order one instead of doubling in variance at each residual unit.
+    pub fn randomize_batch_norms(&mut self, seed: u64) {
+        use crate::params::uniform;
+        for id in 0..self.nodes.len() {
+            if !matches!(self.nodes[id].op, Op::BatchNorm { .. }) {
+                continue;
+            }
+            let ends_branch = self.consumers(id).iter().any(|&c| self.nodes[c].op == Op::Add);
+            let gamma = if ends_branch { (0.1, 0.3) } else { (0.5, 1.5) };
+            let prefix = self.nodes[id].name.clone();
+            for (suffix, (lo, hi)) in [("weight", gamma), ("bias", (-0.2, 0.2)), ("running_mean", (-0.2, 0.2)), ("running_var", (0.5, 1.5))] {
+                let name = format!("{prefix}.{suffix}");
+                if let Some(t) = self.params.get(&name) {
+                    let fresh = uniform(t.shape.clone(), lo, hi, seed, &name);
+                    self.params.insert(name, fresh);
+                }
+            }
+        }
+    }
+}
