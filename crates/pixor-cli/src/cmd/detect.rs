@@ -1,0 +1,210 @@
+//! `pixor detect`: sweeps in, oriented car boxes out, one file per frame.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use pixor_kitti::{Calib, CarPrior, LidarBox};
+use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// `<frame>.json`: a list of {x, y, yaw, w, l, score} in the LiDAR frame.
+    Json,
+    /// `<frame>.txt`: KITTI label lines in the camera frame (needs --calib-dir).
+    Kitti,
+}
+
+#[derive(clap::Args)]
+pub struct DetectArgs {
+    /// Model written by `pixor export`.
+    #[arg(long)]
+    model: PathBuf,
+    /// Velodyne `.bin` files, or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Folder of KITTI calib files `<frame>.txt` (required for --format kitti).
+    #[arg(long)]
+    calib_dir: Option<PathBuf>,
+    /// CSV of image sizes (`frame,width,height,...`) for clipping KITTI 2D boxes;
+    /// 1242×375 where a frame is not listed.
+    #[arg(long)]
+    image_sizes: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "detections")]
+    out: PathBuf,
+    #[arg(long, value_enum, default_value_t = Format::Json)]
+    format: Format,
+    /// Override the model's score threshold.
+    #[arg(long)]
+    score_threshold: Option<f32>,
+    /// Override the model's NMS IoU threshold.
+    #[arg(long)]
+    nms_iou: Option<f32>,
+    /// Threads for the network.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
+    #[arg(long)]
+    dump: Option<PathBuf>,
+    /// Print the per-stage timing table (median over frames).
+    #[arg(long)]
+    timings: bool,
+    /// Skip frames whose output file already exists.
+    #[arg(long)]
+    skip_existing: bool,
+}
+
+/// `.bin` files named by the inputs, folders expanded (sorted), in the given order.
+pub fn expand_inputs(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
+                .with_context(|| input.display().to_string())?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "bin"))
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                bail!("{}: no .bin files in this folder", input.display());
+            }
+            files.extend(found);
+        } else {
+            files.push(input.clone());
+        }
+    }
+    Ok(files)
+}
+
+fn frame_name(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> anyhow::Result<()> {
+    let view = ndarray::ArrayViewD::from_shape(ndarray::IxDyn(shape), data).with_context(|| format!("{}: tensor shape {shape:?}", path.display()))?;
+    let mut bytes = Vec::new();
+    ndarray_npy::WriteNpyExt::write_npy(&view, &mut bytes).with_context(|| path.display().to_string())?;
+    Ok(pixor_builder::write_atomically(path, &bytes)?)
+}
+
+pub fn to_json(detections: &[Detection]) -> String {
+    serde_json::to_string_pretty(detections).expect("detections serialize")
+}
+
+fn to_kitti(detections: &[Detection], calib: &Calib, image_size: (u32, u32)) -> String {
+    let prior = CarPrior::default();
+    detections
+        .iter()
+        .filter_map(|d| {
+            let b = LidarBox::from_bev(d.x, d.y, d.yaw, d.w, d.l, &prior);
+            calib.lidar_to_label(&b, "Car", Some(d.score as f64), image_size)
+        })
+        .map(|l| l.to_line() + "\n")
+        .collect()
+}
+
+struct Batch<'a> {
+    args: &'a DetectArgs,
+    detector: Detector,
+    image_sizes: std::collections::HashMap<String, (u32, u32)>,
+    timings: Vec<pixor_runtime::StageTimings>,
+}
+
+impl Batch<'_> {
+    fn output_path(&self, frame: &str) -> PathBuf {
+        let ext = match self.args.format {
+            Format::Json => "json",
+            Format::Kitti => "txt",
+        };
+        self.args.out.join(format!("{frame}.{ext}"))
+    }
+
+    /// One frame: read, detect, write. Errors name the file that caused them.
+    fn frame(&mut self, input: &Path) -> anyhow::Result<()> {
+        let frame = frame_name(input);
+        let out = self.output_path(&frame);
+        if self.args.skip_existing && out.exists() {
+            return Ok(());
+        }
+        let calib = self.args.calib_dir.as_ref().map(|dir| Calib::read(&dir.join(format!("{frame}.txt")))).transpose()?;
+        let points = pixor_kitti::read_velodyne(input)?;
+        let (result, maps): (FrameResult, NetworkOutput) = self.detector.detect_with_maps(&points).with_context(|| input.display().to_string())?;
+        self.timings.push(result.timings);
+        if let Some(dir) = &self.args.dump {
+            let config = self.detector.config();
+            let (h, w) = config.output_hw();
+            write_npy(&dir.join(format!("{frame}.bev.npy")), &config.input_shape, self.detector.last_input().unwrap_or(&[]))?;
+            write_npy(&dir.join(format!("{frame}.cls.npy")), &[1, 1, h, w], maps.cls())?;
+            write_npy(&dir.join(format!("{frame}.reg.npy")), &[1, 6, h, w], maps.reg())?;
+        }
+        let text = match (self.args.format, &calib) {
+            (Format::Json, _) => to_json(&result.detections),
+            (Format::Kitti, Some(calib)) => {
+                let size = self.image_sizes.get(&frame).copied().unwrap_or(pixor_kitti::DEFAULT_IMAGE_SIZE);
+                to_kitti(&result.detections, calib, size)
+            }
+            (Format::Kitti, None) => bail!("--format kitti needs --calib-dir"),
+        };
+        pixor_builder::write_atomically(&out, text.as_bytes())?;
+        Ok(())
+    }
+}
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    v.sort();
+    v.get(v.len() / 2).copied().unwrap_or_default()
+}
+
+fn print_timings(t: &[pixor_runtime::StageTimings]) {
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    eprintln!("stage          median ms   ({} frames)", t.len());
+    eprintln!("voxelize       {:>9.2}", ms(median(t.iter().map(|s| s.voxelize).collect())));
+    eprintln!("network        {:>9.2}", ms(median(t.iter().map(|s| s.network).collect())));
+    eprintln!("decode+nms     {:>9.2}", ms(median(t.iter().map(|s| s.decode_nms).collect())));
+    eprintln!("total          {:>9.2}", ms(median(t.iter().map(|s| s.total()).collect())));
+}
+
+pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
+    if args.format == Format::Kitti && args.calib_dir.is_none() {
+        bail!("--format kitti needs --calib-dir (KITTI labels are in the camera frame)");
+    }
+    let files = expand_inputs(&args.inputs)?;
+    let options = DetectorOptions { threads: args.threads, score_threshold: args.score_threshold, nms_iou: args.nms_iou };
+    let detector = Detector::load(&args.model, &options)?;
+    for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
+    let image_sizes = match &args.image_sizes {
+        Some(p) => pixor_kitti::read_image_sizes(p)?,
+        None => Default::default(),
+    };
+    let mut batch = Batch { args: &args, detector, image_sizes, timings: Vec::new() };
+    let progress = if files.len() > 1 && std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(files.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut failures = Vec::new();
+    for file in &files {
+        if let Err(e) = batch.frame(file) {
+            progress.suspend(|| eprintln!("pixor: error: {e:#}"));
+            failures.push(file.clone());
+        }
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    if args.timings && !batch.timings.is_empty() {
+        print_timings(&batch.timings);
+    }
+    if failures.is_empty() {
+        eprintln!("{} frame(s) → {}", files.len(), args.out.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        let names: Vec<String> = failures.iter().map(|f| f.display().to_string()).collect();
+        eprintln!("pixor: {} of {} frame(s) failed: {}", failures.len(), files.len(), names.join(", "));
+        Ok(ExitCode::FAILURE)
+    }
+}

@@ -1,0 +1,5 @@
+//! One module per subcommand.
+
+pub mod detect;
+pub mod export;
+pub mod inspect;

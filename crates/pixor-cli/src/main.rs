@@ -1,0 +1,40 @@
+//! `pixor`: the thin command-line front of the toolchain; each subcommand parses its
+//! arguments, validates them and calls the library crates.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "pixor", version, about = "PIXOR BEV LiDAR detector toolchain: export, inspect, detect")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Build a network from an architecture profile and write it as ONNX.
+    Export(cmd::export::ExportArgs),
+    /// Describe an exported model: layers, shapes, parameters, cost, configuration.
+    Inspect(cmd::inspect::InspectArgs),
+    /// Detect cars in LiDAR sweeps with an exported model.
+    Detect(cmd::detect::DetectArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Export(args) => cmd::export::run(args),
+        Command::Inspect(args) => cmd::inspect::run(args),
+        Command::Detect(args) => cmd::detect::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            // One line: the context chain joined, naming the file and the reason.
+            eprintln!("pixor: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

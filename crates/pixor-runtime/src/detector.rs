@@ -1,0 +1,148 @@
+//! The embeddable detector: load a model once, then voxelize → network → decode → NMS per frame.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use pixor_config::DetectorConfig;
+use pixor_geometry::BevBox;
+use tract_onnx::prelude::*;
+
+use crate::decode::{Candidate, Decoder};
+use crate::network::{Network, NetworkOutput};
+use crate::voxelize::{VoxelStats, Voxelizer};
+use crate::RuntimeError;
+
+/// One detected car in the LiDAR frame: centre (m), yaw (rad, counter-clockwise from
+/// +x, along l), width and length (m), score.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Detection {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+    pub w: f64,
+    pub l: f64,
+    pub score: f32,
+}
+
+impl Detection {
+    pub fn bev_box(&self) -> BevBox {
+        BevBox { x: self.x, y: self.y, yaw: self.yaw, w: self.w, l: self.l }
+    }
+}
+
+/// Wall time of each stage of one frame, as the paper reports them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StageTimings {
+    pub voxelize: Duration,
+    pub network: Duration,
+    pub decode_nms: Duration,
+}
+
+impl StageTimings {
+    pub fn total(&self) -> Duration {
+        self.voxelize + self.network + self.decode_nms
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct FrameResult {
+    pub detections: Vec<Detection>,
+    pub voxel_stats: VoxelStats,
+    pub timings: StageTimings,
+    /// Candidates above the threshold before NMS (at most `pre_nms_top_k`).
+    pub candidates: usize,
+}
+
+/// Overrides of the model's own settings.
+#[derive(Debug, Clone, Default)]
+pub struct DetectorOptions {
+    /// Threads for the network (tract); 0 or 1 means one.
+    pub threads: usize,
+    pub score_threshold: Option<f32>,
+    pub nms_iou: Option<f32>,
+}
+
+pub struct Detector {
+    config: DetectorConfig,
+    voxelizer: Voxelizer,
+    network: Network,
+    decoder: Decoder,
+    /// The network input, written in place frame after frame.
+    bev: Option<Tensor>,
+    score_threshold: f32,
+    nms_iou: f64,
+    candidates: Vec<Candidate>,
+}
+
+impl Detector {
+    pub fn load(path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        let (config, plan) = crate::model::load(path)?;
+        Self::new(config, plan, options).map_err(|e| match e {
+            RuntimeError::Voxelize(v) => RuntimeError::Model { path: path.display().to_string(), reason: v.to_string() },
+            other => other,
+        })
+    }
+
+    fn new(config: DetectorConfig, plan: crate::model::Plan, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        let voxelizer = Voxelizer::new(&config)?;
+        let network = Network::new(plan, config.input_shape, options.threads.max(1));
+        let decoder = Decoder::new(&config);
+        let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
+        let nms_iou = options.nms_iou.unwrap_or(config.nms_iou) as f64;
+        Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })
+    }
+
+    pub fn config(&self) -> &DetectorConfig {
+        &self.config
+    }
+
+    /// The input tensor of the last frame (exactly what the network got), if any.
+    pub fn last_input(&self) -> Option<&[f32]> {
+        self.bev.as_ref().map(crate::network::plain_f32)
+    }
+
+    fn input_buffer(&mut self) -> Result<Tensor, RuntimeError> {
+        match self.bev.take() {
+            Some(t) => Ok(t),
+            None => {
+                // A fresh buffer is zero, which the voxelizer accepts; so is one it wrote.
+                self.voxelizer = Voxelizer::new(&self.config)?;
+                Tensor::zero::<f32>(&self.config.input_shape).map_err(|e| RuntimeError::Network(format!("{e:#}")))
+            }
+        }
+    }
+
+    /// Detects cars in one sweep.
+    pub fn detect(&mut self, points: &[[f32; 4]]) -> Result<FrameResult, RuntimeError> {
+        self.detect_with_maps(points).map(|(result, _)| result)
+    }
+
+    /// As [`Self::detect`], also returning the network's output maps.
+    pub fn detect_with_maps(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
+        let t0 = Instant::now();
+        let mut bev = self.input_buffer()?;
+        let voxel_stats = {
+            let mut view = bev.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            self.voxelizer.voxelize(points, slice)?
+        };
+        let t1 = Instant::now();
+        let (bev, maps) = self.network.run(bev)?;
+        self.bev = Some(bev);
+        let t2 = Instant::now();
+        self.decoder.decode(maps.cls(), maps.reg(), self.score_threshold, &mut self.candidates);
+        let boxes: Vec<BevBox> = self.candidates.iter().map(|c| c.bbox).collect();
+        let scores: Vec<f32> = self.candidates.iter().map(|c| c.score).collect();
+        let kept = pixor_geometry::nms(&boxes, &scores, self.nms_iou).map_err(|e| RuntimeError::Network(e.to_string()))?;
+        let detections = kept
+            .into_iter()
+            .map(|i| {
+                let c = &self.candidates[i];
+                Detection { x: c.bbox.x, y: c.bbox.y, yaw: c.bbox.yaw, w: c.bbox.w, l: c.bbox.l, score: c.score }
+            })
+            .collect();
+        let t3 = Instant::now();
+        let timings = StageTimings { voxelize: t1 - t0, network: t2 - t1, decode_nms: t3 - t2 };
+        Ok((FrameResult { detections, voxel_stats, timings, candidates: self.candidates.len() }, maps))
+    }
+}

@@ -1,0 +1,31 @@
+//! The deploy half of the PIXOR toolchain: what a program embeds to detect cars.
+//!
+//! A [`Detector`] loads an ONNX model written by `pixor export` and reads everything
+//! else it needs from the model's `pixor.config` metadata ([`model`]). Per frame it
+//! voxelizes the sweep into a reused input tensor ([`voxelize`]), runs the network with
+//! tract at a concrete input shape ([`network`]), reads boxes off the cells that score
+//! above the threshold ([`decode`]) and keeps the best by exact oriented-box NMS
+//! (`pixor_geometry`).
+//!
+//! This crate knows nothing of the builder: a deployment ships the runtime and a
+//! `.onnx` file, nothing else.
+
+pub mod decode;
+pub mod detector;
+pub mod model;
+pub mod network;
+pub mod voxelize;
+
+pub use detector::{Detection, Detector, DetectorOptions, FrameResult, StageTimings};
+pub use network::NetworkOutput;
+pub use pixor_config::DetectorConfig;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error("{path}: {reason}")]
+    Model { path: String, reason: String },
+    #[error(transparent)]
+    Voxelize(#[from] voxelize::VoxelizeError),
+    #[error("network: {0}")]
+    Network(String),
+}
