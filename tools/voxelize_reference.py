@@ -115,11 +115,11 @@ class Grid:
         out_of_height = in_grid & (below | above)
         kept = in_grid if self.flag_out_of_height else in_grid & ~out_of_height
 
-        # Casting only kept points: the others may hold inf or NaN.
+        # Kept points have finite in-grid x and y indices; their z index may be +-inf,
+        # so it is clipped to [-1, nz] before the cast.
         cell = ty[kept].astype(np.int64) * nx + tx[kept].astype(np.int64)
-        slot = tz[kept].astype(np.int64)
-        slot[below[kept]] = nz
-        slot[above[kept]] = nz + 1
+        iz = np.clip(tz[kept], np.float32(-1), np.float32(nz)).astype(np.int64)
+        slot = np.where(iz < 0, nz, np.where(iz >= nz, nz + 1, iz))
 
         bev = np.zeros(self.channels * cells, dtype=np.float32)
         bev[slot * cells + cell] = 1.0
@@ -143,12 +143,12 @@ class Grid:
 
 def read_bin(path):
     try:
-        raw = np.fromfile(path, dtype="<f4")
+        data = Path(path).read_bytes()
     except OSError as e:
         fail(f"{path}: {e}")
-    if raw.size % 4 != 0:
-        fail(f"{path}: {raw.size * 4} bytes is not a whole number of 16-byte point records")
-    return raw.astype(np.float32).reshape(-1, 4)
+    if len(data) % 16 != 0:
+        fail(f"{path}: {len(data)} bytes is not a whole number of 16-byte point records")
+    return np.frombuffer(data, dtype="<f4").astype(np.float32).reshape(-1, 4)
 
 
 def main():

@@ -27,7 +27,9 @@ impl GraphBuilder {
     }
 
     /// Adds a node, creating and initializing its parameters: convolution weights
-    /// Kaiming-normal, biases zero, BatchNorm the identity (weight 1, bias 0, mean 0, var 1).
+    /// Kaiming-normal, biases zero, BatchNorm the identity (weight 1, bias 0, mean 0,
+    /// var 1). Architectures may adjust a layer's start afterwards (the residual
+    /// branches' last BN starts at zero, the score head at the focal-loss prior).
     pub fn add(&mut self, name: &str, op: Op, inputs: &[NodeId]) -> Result<NodeId, BuildError> {
         if self.graph.node_id(name).is_some() {
             return Err(BuildError::Shape { node: name.into(), op: op.onnx_type(), detail: "duplicate node name".into() });

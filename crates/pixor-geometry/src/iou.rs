@@ -64,11 +64,12 @@ pub(crate) fn prepared_iou(a: &PreparedBox, b: &PreparedBox, scratch: &mut ClipS
     }
     let union = a.area + b.area - inter;
     let ratio = inter / union;
-    // `!(x >= 0)` also catches NaN from an overflowed or empty union.
-    if !(union > 0.0) || !(ratio >= 0.0) {
-        return 0.0;
+    // Comparisons with NaN are false, so an overflowed union (inf - inf) lands on 0.
+    if union > 0.0 && ratio >= 0.0 {
+        ratio.min(1.0)
+    } else {
+        0.0
     }
-    ratio.min(1.0)
 }
 
 pub(crate) fn prepared_intersection(a: &PreparedBox, b: &PreparedBox, scratch: &mut ClipScratch) -> f64 {
@@ -89,10 +90,11 @@ pub(crate) fn prepared_intersection(a: &PreparedBox, b: &PreparedBox, scratch: &
         [px * clipper.cos + py * clipper.sin, py * clipper.cos - px * clipper.sin]
     });
     let area = scratch.clipped_area(&quad, clipper.half_l, clipper.half_w);
-    if !(area >= 0.0) {
-        return 0.0;
+    if area >= 0.0 {
+        area.min(a.area.min(b.area))
+    } else {
+        0.0 // NaN from overflowing coordinates
     }
-    area.min(a.area.min(b.area))
 }
 
 /// A total order on boxes (lexicographic over the fields, by `f64::total_cmp`), used

@@ -101,14 +101,12 @@ impl Detector {
         self.bev.as_ref().map(crate::network::plain_f32)
     }
 
+    /// The reused input tensor, or a fresh zero one on the first frame (or after a
+    /// failed run took it): the voxelizer accepts a zero buffer in any state.
     fn input_buffer(&mut self) -> Result<Tensor, RuntimeError> {
         match self.bev.take() {
             Some(t) => Ok(t),
-            None => {
-                // A fresh buffer is zero, which the voxelizer accepts; so is one it wrote.
-                self.voxelizer = Voxelizer::new(&self.config)?;
-                Tensor::zero::<f32>(&self.config.input_shape).map_err(|e| RuntimeError::Network(format!("{e:#}")))
-            }
+            None => Tensor::zero::<f32>(&self.config.input_shape).map_err(|e| RuntimeError::Network(format!("{e:#}"))),
         }
     }
 

@@ -34,7 +34,8 @@ fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
                 let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
                 let elapsed = started.elapsed();
                 let label = format!("{} ({:?})", bin.display(), config.layout().unwrap().out_of_range);
-                println!("{label}: {} points voxelized in {:.2} ms", points.len(), elapsed.as_secs_f64() * 1e3);
+                // Informational only: other tests run alongside, and the first frame faults pages in.
+                println!("{label}: {} points in {:.2} ms", points.len(), elapsed.as_secs_f64() * 1e3);
                 let (shape, expected) = reference.tensor(&stem(bin));
                 assert_eq!(shape, voxelizer.shape(), "{label}: reference shape");
                 assert_same_bits(&label, voxelizer.shape(), &bev, &expected);

@@ -47,6 +47,11 @@ fn bottleneck(b: &mut GraphBuilder, prefix: &str, x: NodeId, mid: usize, expansi
     let h = conv_bn_relu(b, prefix, 2, h, mid, 3, stride)?;
     let h = b.conv(&format!("{prefix}conv3"), h, out, 1, 1, 0, false)?;
     let h = b.batch_norm(&format!("{prefix}bn3"), h)?;
+    // Zero-init-residual (Goyal et al. 2017): the branch starts silent, so an untrained
+    // network's activations stay bounded instead of doubling at every unit.
+    if let Some(gamma) = b.params_mut().get_mut(&format!("{prefix}bn3.weight")) {
+        gamma.data.fill(0.0);
+    }
     let shortcut = if stride != 1 || b.shape(x)[1] != out {
         let s = b.conv(&format!("{prefix}downsample.0"), x, out, 1, stride, 0, false)?;
         b.batch_norm(&format!("{prefix}downsample.1"), s)?

@@ -55,8 +55,10 @@ pub enum VoxelizeError {
     GridTooLarge { channels: usize, rows: usize, columns: usize },
     #[error("voxelizer: the BEV buffer holds {actual} floats but the tensor {shape:?} needs {expected}")]
     BufferLength { actual: usize, expected: usize, shape: [usize; 4] },
-    #[error("voxelizer: cannot allocate scratch for {what}: {source}")]
-    Allocation { what: String, source: TryReserveError },
+    #[error("voxelizer: a cloud of {points} points is more than the {} a frame may hold", u32::MAX)]
+    TooManyPoints { points: usize },
+    #[error("voxelizer: cannot allocate scratch for {len} {what}: {source}")]
+    Allocation { what: &'static str, len: usize, source: TryReserveError },
 }
 
 /// What became of a frame's points.
@@ -93,13 +95,13 @@ pub struct Voxelizer {
     counts: Vec<u32>,
 }
 
-fn allocation(what: &str) -> impl FnOnce(TryReserveError) -> VoxelizeError + '_ {
-    move |source| VoxelizeError::Allocation { what: what.to_string(), source }
+fn allocation(what: &'static str, len: usize) -> impl FnOnce(TryReserveError) -> VoxelizeError {
+    move |source| VoxelizeError::Allocation { what, len, source }
 }
 
-fn zeroed<T: Clone + Default>(len: usize, what: &str) -> Result<Vec<T>, VoxelizeError> {
+fn zeroed<T: Clone + Default>(len: usize, what: &'static str) -> Result<Vec<T>, VoxelizeError> {
     let mut v = Vec::new();
-    v.try_reserve_exact(len).map_err(allocation(what))?;
+    v.try_reserve_exact(len).map_err(allocation(what, len))?;
     v.resize(len, T::default());
     Ok(v)
 }
@@ -108,7 +110,9 @@ impl Voxelizer {
     /// A voxelizer for `config`'s grid and channel layout ([`DetectorConfig::layout`]).
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
         let grid = Grid::from_config(config)?;
-        let buckets = || Buckets::new(grid.rows, grid.flag_channels()).map_err(allocation("row and channel tables"));
+        let tables = grid.rows + grid.flag_channels();
+        let buckets =
+            || Buckets::new(grid.rows, grid.flag_channels()).map_err(allocation("row and channel offsets", tables));
         Ok(Voxelizer {
             grid,
             codes: Vec::new(),
@@ -132,8 +136,9 @@ impl Voxelizer {
     /// Writes the BEV of `points` into `bev` (NCHW, [`Self::tensor_len`] floats).
     ///
     /// `bev` must be all zeros or the buffer this voxelizer last wrote: only the cells
-    /// written by the previous call are cleared. A wrong-length buffer is an error and
-    /// leaves the voxelizer's state untouched.
+    /// written by the previous call are cleared (clearing them in a fresh zeroed buffer is
+    /// harmless, so a new buffer needs no new voxelizer). A wrong-length buffer is an
+    /// error and leaves the voxelizer's state untouched.
     pub fn voxelize(&mut self, points: &[[f32; 4]], bev: &mut [f32]) -> Result<VoxelStats, VoxelizeError> {
         if bev.len() != self.tensor_len() {
             return Err(VoxelizeError::BufferLength {
@@ -142,19 +147,24 @@ impl Voxelizer {
                 shape: self.shape(),
             });
         }
-        self.codes.try_reserve(points.len().saturating_sub(self.codes.len())).map_err(allocation("point codes"))?;
-        self.current.reserve(points.len()).map_err(allocation("point buckets"))?;
+        let n = points.len();
+        // Per-cell point counts are u32.
+        if u32::try_from(n).is_err() {
+            return Err(VoxelizeError::TooManyPoints { points: n });
+        }
+        self.codes.try_reserve(n.saturating_sub(self.codes.len())).map_err(allocation("point codes", n))?;
+        self.current.reserve(n).map_err(allocation("bucketed points", n))?;
 
         let grid = self.grid;
         self.codes.clear();
-        self.codes.resize(points.len(), PointCode::NonFinite);
+        self.codes.resize(n, PointCode::NonFinite);
         let tally = classify::classify_all(&grid, &mut self.codes, points);
         self.current.fill(&self.codes, points);
         let occupied_columns = self.write(bev);
         std::mem::swap(&mut self.current, &mut self.previous);
 
         Ok(VoxelStats {
-            points: points.len(),
+            points: n,
             non_finite: tally.non_finite,
             outside_grid: tally.outside_grid,
             outside_height: tally.outside_height,

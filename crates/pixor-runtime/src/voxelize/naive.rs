@@ -12,7 +12,7 @@ pub fn voxelize_naive(config: &DetectorConfig, points: &[[f32; 4]]) -> Result<Ve
     let grid = Grid::from_config(config)?;
     let (width, height, slices) = (grid.columns as i64, grid.rows as i64, grid.slices as i64);
     let cells = grid.cells();
-    let mut bev: Vec<f32> = zeroed(grid.tensor_len(), "the BEV tensor")?;
+    let mut bev: Vec<f32> = zeroed(grid.tensor_len(), "BEV tensor floats")?;
     let mut sums: Vec<f64> = zeroed(cells, "per-cell reflectance sums")?;
     let mut counts: Vec<u64> = zeroed(cells, "per-cell point counts")?;
     let [x_min, y_min, z_min] = grid.origin;
