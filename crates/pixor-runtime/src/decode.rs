@@ -85,3 +85,62 @@ impl Decoder {
         }));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixor_config::{ChannelLayout, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION};
+
+    /// A 2 × 3 output grid of 0.4 m cells over x ∈ [0, 1.2), y ∈ [−0.4, 0.4).
+    fn config(anchor: CellAnchor) -> DetectorConfig {
+        DetectorConfig {
+            format_version: FORMAT_VERSION,
+            profile: "tiny".into(),
+            roi: Roi { x: [0.0, 1.2], y: [-0.4, 0.4], z: [-2.5, 1.0] },
+            resolution: Resolution { xy: 0.1, z: 0.1 },
+            channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.names(),
+            input_shape: [1, 36, 8, 12],
+            output_stride: 4,
+            target_mean: [0.0, 0.0, 0.0, 0.0, 1.0, 2.0],
+            target_std: [1.0, 1.0, 2.0, 2.0, 0.5, 0.5],
+            cell_anchor: anchor,
+            yaw_convention: YawConvention::LidarCcwFromX,
+            score_threshold: 0.5,
+            nms_iou: 0.1,
+            pre_nms_top_k: 2,
+        }
+    }
+
+    #[test]
+    fn boxes_are_decoded_as_the_contract_says() {
+        let cls = [0.1, 0.9, 0.2, 0.7, 0.9, 0.6];
+        let mut reg = vec![0.0f32; 36];
+        // Cell 4 (row 1, column 1): cos 0, sin 1, dx 0.05 → 0.1 m, dy −0.1 → −0.2 m, log w 0 → e, log l 2 → e³.
+        for (c, v) in [0.0, 1.0, 0.05, -0.1, 0.0, 2.0].into_iter().enumerate() {
+            reg[c * 6 + 4] = v;
+        }
+        let mut out = Vec::new();
+        Decoder::new(&config(CellAnchor::Center)).decode(&cls, &reg, 0.5, &mut out);
+        // Four cells pass; the two best are cells 1 and 4 (tied at 0.9, lower index first).
+        assert_eq!(out.iter().map(|c| c.cell).collect::<Vec<_>>(), [1, 4]);
+        let b = out[1].bbox;
+        let (cx, cy) = (0.4 * 1.5, -0.4 + 0.4 * 1.5);
+        assert!((b.x - (cx + 0.1)).abs() < 1e-6 && (b.y - (cy - 0.2)).abs() < 1e-6, "{b:?}");
+        assert!((b.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((b.w - 1f64.exp()).abs() < 1e-6 && (b.l - 3f64.exp()).abs() < 1e-5, "{b:?}");
+
+        Decoder::new(&config(CellAnchor::Corner)).decode(&cls, &reg, 0.5, &mut out);
+        let b = out[1].bbox;
+        assert!((b.x - (0.4 + 0.1)).abs() < 1e-6 && (b.y - (-0.4 + 0.4 - 0.2)).abs() < 1e-6, "{b:?}");
+    }
+
+    #[test]
+    fn nothing_passes_a_threshold_of_one_and_nan_never_passes() {
+        let mut out = Vec::new();
+        let d = Decoder::new(&config(CellAnchor::Center));
+        d.decode(&[1.0; 6], &[0.0; 36], 1.0, &mut out);
+        assert!(out.is_empty());
+        d.decode(&[f32::NAN; 6], &[0.0; 36], 0.0, &mut out);
+        assert!(out.is_empty());
+    }
+}
