@@ -56,7 +56,7 @@ pub fn summarize(graph: &Graph, config: &DetectorConfig) -> ModelSummary {
                 output: tensor_name(graph, id).to_string(),
                 shape: n.shape,
                 parameters,
-                macs: layer_macs(graph, id),
+                macs: graph.node_macs(id),
             }
         })
         .collect();
@@ -70,17 +70,6 @@ pub fn summarize(graph: &Graph, config: &DetectorConfig) -> ModelSummary {
         stored_values: graph.params.iter().map(|(_, t)| t.len()).sum(),
         macs: graph.macs(),
         config: config.clone(),
-    }
-}
-
-fn layer_macs(graph: &Graph, id: usize) -> u64 {
-    let n = &graph.nodes[id];
-    let input = n.inputs.first().map(|&i| graph.nodes[i].shape).unwrap_or_default();
-    let elems = |s: &Shape| s.iter().map(|&d| d as u64).product::<u64>();
-    match &n.op {
-        Op::Conv(c) => elems(&n.shape) * (input[1] * c.kernel[0] * c.kernel[1]) as u64,
-        Op::ConvTranspose(c) => elems(&input) * (c.out_channels * c.kernel[0] * c.kernel[1]) as u64,
-        _ => 0,
     }
 }
 

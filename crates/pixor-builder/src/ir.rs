@@ -264,18 +264,20 @@ impl Graph {
 
     /// Multiply-accumulates of one forward pass (convolutions only).
     pub fn macs(&self) -> u64 {
-        self.nodes
-            .iter()
-            .map(|n| {
-                let input = n.inputs.first().map(|&i| self.nodes[i].shape).unwrap_or_default();
-                let elems = |s: &Shape| s.iter().map(|&d| d as u64).product::<u64>();
-                match &n.op {
-                    Op::Conv(c) => elems(&n.shape) * (input[1] * c.kernel[0] * c.kernel[1]) as u64,
-                    Op::ConvTranspose(c) => elems(&input) * (c.out_channels * c.kernel[0] * c.kernel[1]) as u64,
-                    _ => 0,
-                }
-            })
-            .sum()
+        (0..self.nodes.len()).map(|id| self.node_macs(id)).sum()
+    }
+
+    /// Multiply-accumulates of node `id`: each output of a Conv reads C_in × kernel
+    /// inputs; each input of a ConvTranspose is scattered to C_out × kernel outputs.
+    pub fn node_macs(&self, id: NodeId) -> u64 {
+        let n = &self.nodes[id];
+        let input = n.inputs.first().map(|&i| self.nodes[i].shape).unwrap_or_default();
+        let elems = |s: &Shape| s.iter().map(|&d| d as u64).product::<u64>();
+        match &n.op {
+            Op::Conv(c) => elems(&n.shape) * (input[1] * c.kernel[0] * c.kernel[1]) as u64,
+            Op::ConvTranspose(c) => elems(&input) * (c.out_channels * c.kernel[0] * c.kernel[1]) as u64,
+            _ => 0,
+        }
     }
 
     /// Count of trainable parameters: everything but BatchNorm running statistics.
