@@ -11,6 +11,7 @@
 //! Nothing here runs a network: tract appears only for its ONNX protobuf types.
 
 pub mod arch;
+pub mod bn_stats;
 pub mod fold_bn;
 pub mod graph_builder;
 pub mod inspect;
@@ -68,14 +69,19 @@ impl Network {
 
     /// Loads trained weights; target statistics recorded in the file replace the profile's.
     pub fn import_weights(&mut self, path: &Path) -> Result<(), BuildError> {
-        let meta = weights::import(&mut self.graph, path)?;
+        // Applied only once everything checks out: a refused file changes nothing.
+        let mut graph = self.graph.clone();
+        let meta = weights::import(&mut graph, path)?;
+        let mut config = self.config.clone();
         if let Some(mean) = meta.target_mean {
-            self.config.target_mean = mean;
+            config.target_mean = mean;
         }
         if let Some(std) = meta.target_std {
-            self.config.target_std = std;
+            config.target_std = std;
         }
-        self.config.validate().map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })
+        config.validate().map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })?;
+        (self.graph, self.config) = (graph, config);
+        Ok(())
     }
 
     pub fn fold_batch_norms(&mut self) -> Result<usize, BuildError> {

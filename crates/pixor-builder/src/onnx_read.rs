@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use pixor_config::{DetectorConfig, METADATA_KEY};
+use pixor_config::DetectorConfig;
 use prost::Message;
 use tract_onnx::pb;
 
@@ -117,13 +117,8 @@ fn tensor_data(t: &pb::TensorProto) -> Option<Vec<f32>> {
 
 /// The `pixor.config` of a model, without building its graph.
 pub fn read_config(model: &pb::ModelProto, path: &Path) -> Result<DetectorConfig, BuildError> {
-    let err = |reason: String| BuildError::Onnx { path: path.display().to_string(), reason };
-    let entry = model
-        .metadata_props
-        .iter()
-        .find(|p| p.key == METADATA_KEY)
-        .ok_or_else(|| err(format!("no {METADATA_KEY} in the model's metadata (not exported by pixor?)")))?;
-    DetectorConfig::from_json(&entry.value).map_err(|e| err(e.to_string()))
+    DetectorConfig::from_metadata(model.metadata_props.iter().map(|p| (p.key.as_str(), p.value.as_str())))
+        .map_err(|e| BuildError::Onnx { path: path.display().to_string(), reason: e.to_string() })
 }
 
 pub fn decode(bytes: &[u8], path: &Path) -> Result<pb::ModelProto, BuildError> {

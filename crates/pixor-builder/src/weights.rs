@@ -102,11 +102,6 @@ pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<Weig
     if !mismatches.is_empty() {
         return Err(BuildError::WeightMismatch { path: path.display().to_string(), mismatches });
     }
-    for (name, data) in loaded {
-        if let Some(t) = graph.params.get_mut(&name) {
-            t.data = data;
-        }
-    }
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| file_err(e.to_string()))?;
     let meta = header.metadata().clone().unwrap_or_default();
     let read6 = |key: &str| -> Result<Option<[f32; 6]>, BuildError> {
@@ -114,7 +109,13 @@ pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<Weig
             .map(|v| serde_json::from_str::<[f32; 6]>(v).map_err(|e| file_err(format!("metadata {key}: {e}"))))
             .transpose()
     };
-    Ok(WeightsMetadata { target_mean: read6(META_TARGET_MEAN)?, target_std: read6(META_TARGET_STD)? })
+    let metadata = WeightsMetadata { target_mean: read6(META_TARGET_MEAN)?, target_std: read6(META_TARGET_STD)? };
+    for (name, data) in loaded {
+        if let Some(t) = graph.params.get_mut(&name) {
+            t.data = data;
+        }
+    }
+    Ok(metadata)
 }
 
 /// Writes every parameter as F32, plus an I64 zero `num_batches_tracked` for each

@@ -30,6 +30,8 @@ pub enum ConfigError {
     Json(#[from] serde_json::Error),
     #[error("pixor.config: {0}")]
     Invalid(String),
+    #[error("no pixor.config in the model's metadata (not exported by `pixor export`?)")]
+    Missing,
 }
 
 fn invalid(msg: impl Into<String>) -> ConfigError {
@@ -122,6 +124,13 @@ impl DetectorConfig {
         Ok(config)
     }
 
+    /// Finds and parses the configuration among a model's metadata entries (ONNX
+    /// `metadata_props` as key/value pairs).
+    pub fn from_metadata<'a>(entries: impl IntoIterator<Item = (&'a str, &'a str)>) -> Result<Self, ConfigError> {
+        let (_, value) = entries.into_iter().find(|(k, _)| *k == METADATA_KEY).ok_or(ConfigError::Missing)?;
+        Self::from_json(value)
+    }
+
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("a DetectorConfig always serializes")
     }
@@ -178,7 +187,16 @@ impl DetectorConfig {
                 )));
             }
         }
+        // The input tensor must stay allocatable: 2^31 floats is 8 GiB already.
+        const MAX_INPUT_ELEMENTS: usize = 1 << 31;
         let layout = self.layout()?;
+        let elements = layout.channel_count() * nx * ny;
+        if elements > MAX_INPUT_ELEMENTS {
+            return Err(invalid(format!(
+                "the input would hold {elements} floats ({} x {ny} x {nx}), more than {MAX_INPUT_ELEMENTS}",
+                layout.channel_count()
+            )));
+        }
         if layout.height_slices != nz {
             return Err(invalid(format!(
                 "channels name {} height slices but roi.z / resolution.z gives {nz}",

@@ -65,7 +65,8 @@ impl Decoder {
 
     /// Candidates of the cells scoring above `threshold`, the `pre_nms_top_k` best,
     /// by descending score with ties by ascending cell index. `cls` is (1, 1, H, W),
-    /// `reg` (1, 6, H, W). NaN scores never pass the threshold.
+    /// `reg` (1, 6, H, W). NaN scores never pass the threshold; cells whose box is not
+    /// finite are dropped.
     pub fn decode(&self, cls: &[f32], reg: &[f32], threshold: f32, out: &mut Vec<Candidate>) {
         out.clear();
         let n = self.cells();
@@ -79,9 +80,12 @@ impl Decoder {
             passing.truncate(self.top_k);
         }
         passing.sort_unstable_by(by_rank);
-        out.extend(passing.into_iter().map(|(cell, score)| {
+        // A non-finite box (NaN in reg, exp overflow) is no detection: dropped here.
+        out.extend(passing.into_iter().filter_map(|(cell, score)| {
             let values = std::array::from_fn(|c| reg[c * n + cell]);
-            Candidate { cell, score, bbox: self.decode_cell(cell, values) }
+            let bbox = self.decode_cell(cell, values);
+            let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l].iter().all(|v| v.is_finite());
+            finite.then_some(Candidate { cell, score, bbox })
         }));
     }
 }

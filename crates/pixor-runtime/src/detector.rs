@@ -88,7 +88,13 @@ impl Detector {
         let network = Network::new(plan, config.input_shape, options.threads.max(1));
         let decoder = Decoder::new(&config);
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
-        let nms_iou = options.nms_iou.unwrap_or(config.nms_iou) as f64;
+        let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
+        for (name, v) in [("score threshold", score_threshold), ("NMS IoU threshold", nms_iou)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(RuntimeError::Options(format!("the {name} {v} is not in [0, 1]")));
+            }
+        }
+        let nms_iou = nms_iou as f64;
         Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })
     }
 

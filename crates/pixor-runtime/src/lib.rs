@@ -28,4 +28,6 @@ pub enum RuntimeError {
     Voxelize(#[from] voxelize::VoxelizeError),
     #[error("network: {0}")]
     Network(String),
+    #[error("{0}")]
+    Options(String),
 }

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use pixor_config::{DetectorConfig, METADATA_KEY};
+use pixor_config::DetectorConfig;
 use tract_onnx::pb;
 use tract_onnx::prelude::*;
 
@@ -18,12 +18,42 @@ fn model_error(path: &Path, reason: impl Into<String>) -> RuntimeError {
 
 /// The detector configuration stored in the model's metadata.
 pub fn read_config(proto: &pb::ModelProto, path: &Path) -> Result<DetectorConfig, RuntimeError> {
-    let entry = proto
-        .metadata_props
-        .iter()
-        .find(|p| p.key == METADATA_KEY)
-        .ok_or_else(|| model_error(path, format!("no {METADATA_KEY} in the model's metadata (not exported by `pixor export`?)")))?;
-    DetectorConfig::from_json(&entry.value).map_err(|e| model_error(path, e.to_string()))
+    DetectorConfig::from_metadata(proto.metadata_props.iter().map(|p| (p.key.as_str(), p.value.as_str())))
+        .map_err(|e| model_error(path, e.to_string()))
+}
+
+fn static_dims(vi: &pb::ValueInfoProto, path: &Path) -> Result<Vec<i64>, RuntimeError> {
+    let Some(pb::type_proto::Value::TensorType(t)) = vi.r#type.as_ref().and_then(|t| t.value.as_ref()) else {
+        return Err(model_error(path, format!("{} is not a tensor", vi.name)));
+    };
+    if t.elem_type != pb::tensor_proto::DataType::Float as i32 {
+        return Err(model_error(path, format!("{} is not float32", vi.name)));
+    }
+    let dims = t.shape.as_ref().map(|s| s.dim.as_slice()).unwrap_or_default();
+    dims.iter()
+        .map(|d| match d.value {
+            Some(pb::tensor_shape_proto::dimension::Value::DimValue(v)) => Ok(v),
+            _ => Err(model_error(path, format!("{} has a symbolic dimension; PIXOR models are static", vi.name))),
+        })
+        .collect()
+}
+
+/// The outputs must be `cls` (1, 1, H/4, W/4) then `reg` (1, 6, H/4, W/4), as declared.
+fn check_outputs(proto: &pb::ModelProto, config: &DetectorConfig, path: &Path) -> Result<(), RuntimeError> {
+    let graph = proto.graph.as_ref().ok_or_else(|| model_error(path, "the model has no graph"))?;
+    let (h, w) = config.output_hw();
+    let expected = [("cls", vec![1, 1, h as i64, w as i64]), ("reg", vec![1, pixor_config::REG_CHANNELS as i64, h as i64, w as i64])];
+    let names: Vec<&str> = graph.output.iter().map(|o| o.name.as_str()).collect();
+    if names != ["cls", "reg"] {
+        return Err(model_error(path, format!("the graph's outputs are {names:?}, PIXOR's are [\"cls\", \"reg\"]")));
+    }
+    for (vi, (name, shape)) in graph.output.iter().zip(expected) {
+        let declared = static_dims(vi, path)?;
+        if declared != shape {
+            return Err(model_error(path, format!("output {name} is declared {declared:?}, pixor.config implies {shape:?}")));
+        }
+    }
+    Ok(())
 }
 
 /// The static shape the graph declares for its one input.
@@ -34,16 +64,7 @@ fn declared_input_shape(proto: &pb::ModelProto, path: &Path) -> Result<Vec<i64>,
     let [input] = inputs.as_slice() else {
         return Err(model_error(path, format!("the graph has {} inputs, PIXOR has one", inputs.len())));
     };
-    let Some(pb::type_proto::Value::TensorType(t)) = input.r#type.as_ref().and_then(|t| t.value.as_ref()) else {
-        return Err(model_error(path, format!("input {} is not a tensor", input.name)));
-    };
-    let dims = t.shape.as_ref().map(|s| s.dim.as_slice()).unwrap_or_default();
-    dims.iter()
-        .map(|d| match d.value {
-            Some(pb::tensor_shape_proto::dimension::Value::DimValue(v)) => Ok(v),
-            _ => Err(model_error(path, format!("input {} has a symbolic dimension; PIXOR models are static", input.name))),
-        })
-        .collect()
+    static_dims(input, path)
 }
 
 /// Reads, checks and optimizes a model. The input fact is set to the configured
@@ -65,15 +86,12 @@ pub fn load_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, Plan), R
             format!("the graph's input shape {declared:?} disagrees with pixor.config's input_shape {expected:?}"),
         ));
     }
+    check_outputs(&proto, &config, path)?;
     let plan = (|| -> TractResult<Plan> {
         let mut model = onnx.model_for_proto_model(&proto)?;
         model.set_input_fact(0, f32::fact(config.input_shape).into())?;
         model.into_optimized()?.into_runnable()
     })()
     .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))?;
-    let outputs = plan.model().outputs.len();
-    if outputs != 2 {
-        return Err(model_error(path, format!("the network has {outputs} outputs, PIXOR has two (cls, reg)")));
-    }
     Ok((config, plan))
 }

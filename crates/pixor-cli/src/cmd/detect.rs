@@ -25,7 +25,7 @@ pub struct DetectArgs {
     /// Velodyne `.bin` files, or folders of them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Folder of KITTI calib files `<frame>.txt` (required for --format kitti).
+    /// Folder of KITTI calib files `<frame>.txt` (required for, and read only by, --format kitti).
     #[arg(long)]
     calib_dir: Option<PathBuf>,
     /// CSV of image sizes (`frame,width,height,...`) for clipping KITTI 2D boxes;
@@ -44,8 +44,8 @@ pub struct DetectArgs {
     #[arg(long)]
     nms_iou: Option<f32>,
     /// Threads for the network.
-    #[arg(long, default_value_t = 1)]
-    threads: usize,
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
+    threads: u16,
     /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
     #[arg(long)]
     dump: Option<PathBuf>,
@@ -129,7 +129,10 @@ impl Batch<'_> {
         if self.args.skip_existing && out.exists() {
             return Ok(());
         }
-        let calib = self.args.calib_dir.as_ref().map(|dir| Calib::read(&dir.join(format!("{frame}.txt")))).transpose()?;
+        let calib = match (self.args.format, &self.args.calib_dir) {
+            (Format::Kitti, Some(dir)) => Some(Calib::read(&dir.join(format!("{frame}.txt")))?),
+            _ => None,
+        };
         let points = pixor_kitti::read_velodyne(input)?;
         let (result, maps): (FrameResult, NetworkOutput) = self.detector.detect_with_maps(&points).with_context(|| input.display().to_string())?;
         self.timings.push(result.timings);
@@ -172,7 +175,17 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         bail!("--format kitti needs --calib-dir (KITTI labels are in the camera frame)");
     }
     let files = expand_inputs(&args.inputs)?;
-    let options = DetectorOptions { threads: args.threads, score_threshold: args.score_threshold, nms_iou: args.nms_iou };
+    let mut stems: Vec<(String, &PathBuf)> = files.iter().map(|f| (frame_name(f), f)).collect();
+    stems.sort();
+    if let Some(w) = stems.windows(2).find(|w| w[0].0 == w[1].0) {
+        bail!(
+            "{} and {} would both write frame {}: run them separately (e.g. velodyne/ and velodyne_reduced/)",
+            w[0].1.display(),
+            w[1].1.display(),
+            w[0].0
+        );
+    }
+    let options = DetectorOptions { threads: args.threads as usize, score_threshold: args.score_threshold, nms_iou: args.nms_iou };
     let detector = Detector::load(&args.model, &options)?;
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;

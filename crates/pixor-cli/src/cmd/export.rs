@@ -26,6 +26,10 @@ pub struct ExportArgs {
     /// Also write the network's weights (before folding) as safetensors.
     #[arg(long)]
     save_weights: Option<PathBuf>,
+    /// Give every BatchNorm seeded non-trivial statistics, for verification bundles:
+    /// fresh BatchNorms are the identity and would hide a wrong folding or input order.
+    #[arg(long, value_name = "SEED", conflicts_with = "weights")]
+    random_bn_stats: Option<u64>,
 }
 
 pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
@@ -34,11 +38,15 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     if let Some(w) = &args.weights {
         net.import_weights(w)?;
     }
-    if let Some(path) = &args.save_weights {
-        weights::export(&net.graph, path)?;
+    if let Some(seed) = args.random_bn_stats {
+        net.graph.randomize_batch_norms(seed);
     }
+    let unfolded = args.save_weights.as_ref().map(|_| net.graph.clone());
     let folded = if args.fold_bn { net.fold_batch_norms()? } else { 0 };
     net.write_onnx(&args.out)?;
+    if let (Some(path), Some(graph)) = (&args.save_weights, &unfolded) {
+        weights::export(graph, path)?;
+    }
     let s = net.summary();
     eprintln!(
         "wrote {} ({}, input {:?}, {} parameters, {:.1} G MACs{})",
