@@ -138,8 +138,10 @@ fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
     BuildError::Shape { node: node.to_string(), op: op.onnx_type(), detail }
 }
 
+/// Output extent of a window op; `None` when the window does not fit or the
+/// arithmetic would overflow (sizes from a file can be anything).
 fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option<usize> {
-    let padded = input + pad;
+    let padded = input.checked_add(pad)?;
     (padded >= kernel && stride > 0).then(|| (padded - kernel) / stride + 1)
 }
 
@@ -166,7 +168,8 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
         }
     }
     let spatial = |x: &Shape, k: [usize; 2], s: [usize; 2], p: [usize; 4]| -> Result<[usize; 2], BuildError> {
-        match (spatial_out(x[2], k[0], s[0], p[0] + p[2]), spatial_out(x[3], k[1], s[1], p[1] + p[3])) {
+        let out = |axis: usize| spatial_out(x[2 + axis], k[axis], s[axis], p[axis].checked_add(p[axis + 2])?);
+        match (out(0), out(1)) {
             (Some(h), Some(w)) => Ok([h, w]),
             _ => Err(shape_error(node, op, format!("kernel {k:?} with pads {p:?} does not fit input {x:?}"))),
         }
@@ -185,8 +188,14 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
             let x = &inputs[0];
             let mut hw = [0; 2];
             for axis in 0..2 {
-                let full = (x[2 + axis].max(1) - 1) * c.stride[axis] + c.kernel[axis] + c.output_padding[axis];
-                let pads = c.pads[axis] + c.pads[axis + 2];
+                let full = (x[2 + axis].max(1) - 1)
+                    .checked_mul(c.stride[axis])
+                    .and_then(|v| v.checked_add(c.kernel[axis]))
+                    .and_then(|v| v.checked_add(c.output_padding[axis]));
+                let pads = c.pads[axis].checked_add(c.pads[axis + 2]);
+                let (Some(full), Some(pads)) = (full, pads) else {
+                    return Err(shape_error(node, op, format!("sizes overflow: stride {:?}, kernel {:?}, pads {:?}", c.stride, c.kernel, c.pads)));
+                };
                 if c.output_padding[axis] >= c.stride[axis] || full <= pads {
                     return Err(shape_error(
                         node,
@@ -272,10 +281,11 @@ impl Graph {
     pub fn node_macs(&self, id: NodeId) -> u64 {
         let n = &self.nodes[id];
         let input = n.inputs.first().map(|&i| self.nodes[i].shape).unwrap_or_default();
-        let elems = |s: &Shape| s.iter().map(|&d| d as u64).product::<u64>();
+        // Saturating: a graph read from a file may claim absurd sizes.
+        let product = |v: &[usize]| v.iter().fold(1u64, |n, &d| n.saturating_mul(d as u64));
         match &n.op {
-            Op::Conv(c) => elems(&n.shape) * (input[1] * c.kernel[0] * c.kernel[1]) as u64,
-            Op::ConvTranspose(c) => elems(&input) * (c.out_channels * c.kernel[0] * c.kernel[1]) as u64,
+            Op::Conv(c) => product(&n.shape).saturating_mul(product(&[input[1], c.kernel[0], c.kernel[1]])),
+            Op::ConvTranspose(c) => product(&input).saturating_mul(product(&[c.out_channels, c.kernel[0], c.kernel[1]])),
             _ => 0,
         }
     }
@@ -341,6 +351,25 @@ mod tests {
 
         let err = infer_shape("c", &conv(32, 3, 1, 1), &[[1, 36, 8, 8]], &Params::default()).unwrap_err().to_string();
         assert!(err.contains("c.weight is missing"), "{err}");
+    }
+
+    #[test]
+    fn absurd_sizes_from_a_file_are_errors_not_overflows() {
+        let p = params_with("c.weight", vec![1, 1, 3, 3]);
+        let huge = Op::Conv(Conv { out_channels: 1, kernel: [3; 2], stride: [1; 2], pads: [usize::MAX; 4], bias: false });
+        assert!(infer_shape("c", &huge, &[[1, 1, 8, 8]], &p).is_err());
+        let mut p = params_with("d.weight", vec![1, 1, 3, 3]);
+        p.insert("d.bias".into(), Tensor::zeros(vec![1]));
+        let op = Op::ConvTranspose(ConvTranspose {
+            out_channels: 1,
+            kernel: [3; 2],
+            stride: [usize::MAX; 2],
+            pads: [0; 4],
+            output_padding: [0; 2],
+            bias: true,
+        });
+        let err = infer_shape("d", &op, &[[1, 1, 8, 8]], &p).unwrap_err().to_string();
+        assert!(err.contains("node d") && err.contains("overflow"), "{err}");
     }
 
     #[test]

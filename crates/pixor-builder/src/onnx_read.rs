@@ -145,6 +145,10 @@ pub fn from_model_proto(model: &pb::ModelProto, path: &Path) -> Result<(Graph, D
     }
     for node in &g.node {
         let name = if node.name.is_empty() { node.output.first().cloned().unwrap_or_default() } else { node.name.clone() };
+        // Parameters are stored under node names: two nodes of one name would mix them.
+        if graph.node_id(&name).is_some() {
+            return Err(r.err(format!("node name {name:?} is used twice")));
+        }
         let (activations, param_inputs): (Vec<&String>, Vec<&String>) =
             node.input.iter().filter(|i| !i.is_empty()).partition(|i| !initializers.contains_key(i.as_str()));
         let inputs = activations
@@ -173,7 +177,8 @@ pub fn from_model_proto(model: &pb::ModelProto, path: &Path) -> Result<(Graph, D
             let t = initializers[init_name.as_str()];
             let data = tensor_data(t).ok_or_else(|| r.err(format!("node {name}: initializer {init_name} is not float32 data")))?;
             let shape: Vec<usize> = t.dims.iter().map(|&d| d.max(0) as usize).collect();
-            if shape.iter().product::<usize>() != data.len() {
+            let elements = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+            if elements != Some(data.len()) {
                 return Err(r.err(format!("initializer {init_name}: dims {shape:?} but {} values", data.len())));
             }
             graph.params.insert(format!("{name}.{suffix}"), Tensor { shape, data });
