@@ -240,10 +240,6 @@ impl Graph {
         self.nodes.iter().position(|n| n.name == name)
     }
 
-    pub fn input_shape(&self) -> Shape {
-        self.nodes.iter().find(|n| n.op == Op::Input).map(|n| n.shape).unwrap_or_default()
-    }
-
     pub fn output_shape(&self, name: &str) -> Option<Shape> {
         self.outputs.iter().find(|(n, _)| n == name).map(|(_, id)| self.nodes[*id].shape)
     }

@@ -158,18 +158,14 @@ pub fn from_model_proto(model: &pb::ModelProto, path: &Path) -> Result<(Graph, D
         let mut op = r.op(node, param_inputs.len() >= 2)?;
         let first_shape = inputs.first().map(|&i| graph.nodes[i].shape).unwrap_or_default();
         // Parameters are taken by position and stored under the IR's names.
-        let mut weight_shape = None;
-        let specs = {
-            if let Some(w) = param_inputs.first().and_then(|n| initializers.get(n.as_str())) {
-                weight_shape = Some(w.dims.clone());
-            }
-            match (&mut op, &weight_shape) {
-                (Op::Conv(c), Some(d)) if d.len() == 4 => c.out_channels = d[0] as usize,
-                (Op::ConvTranspose(c), Some(d)) if d.len() == 4 => c.out_channels = d[1] as usize,
-                _ => {}
-            }
-            op.param_specs(&first_shape)
-        };
+        // The output width is the weight's dim 0 for Conv, dim 1 for ConvTranspose.
+        let weight_dims = param_inputs.first().and_then(|n| initializers.get(n.as_str())).map(|w| w.dims.as_slice());
+        match (&mut op, weight_dims) {
+            (Op::Conv(c), Some(&[o, _, _, _])) => c.out_channels = o.max(0) as usize,
+            (Op::ConvTranspose(c), Some(&[_, o, _, _])) => c.out_channels = o.max(0) as usize,
+            _ => {}
+        }
+        let specs = op.param_specs(&first_shape);
         if specs.len() != param_inputs.len() {
             return Err(r.err(format!("node {name}: {} parameter inputs, the op takes {}", param_inputs.len(), specs.len())));
         }

@@ -7,7 +7,6 @@ use safetensors::tensor::{Dtype, TensorView};
 use safetensors::SafeTensors;
 
 use crate::ir::{Graph, Op};
-use crate::params::Tensor;
 use crate::BuildError;
 
 /// Metadata keys the training tool may set in a safetensors header: the regression
@@ -139,9 +138,4 @@ pub fn export(graph: &Graph, path: &Path) -> Result<(), BuildError> {
     let bytes = safetensors::serialize(views, None)
         .map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })?;
     crate::write_atomically(path, &bytes)
-}
-
-/// Makes a tensor of the graph's parameter `name` from raw data (for tests and tools).
-pub fn tensor_like(graph: &Graph, name: &str, data: Vec<f32>) -> Option<Tensor> {
-    graph.params.get(name).map(|t| Tensor { shape: t.shape.clone(), data })
 }

@@ -36,8 +36,8 @@ fn bundle() -> Bundle {
 }
 
 fn run_tract(model_bytes: &[u8], bev: &tract_ndarray::ArrayD<f32>) -> (Vec<f32>, Vec<f32>) {
-    let (config, plan) = pixor_runtime::model::load_bytes(model_bytes, "golden.onnx".as_ref()).unwrap();
-    let network = TractNetwork::new(plan, config.input_shape, 1);
+    let (_, plan) = pixor_runtime::model::load_bytes(model_bytes, "golden.onnx".as_ref()).unwrap();
+    let network = TractNetwork::new(plan, 1);
     let (_, out) = network.run(bev.clone().into_tensor()).unwrap();
     (out.cls().to_vec(), out.reg().to_vec())
 }

@@ -85,7 +85,7 @@ impl Detector {
 
     fn new(config: DetectorConfig, plan: crate::model::Plan, options: &DetectorOptions) -> Result<Self, RuntimeError> {
         let voxelizer = Voxelizer::new(&config)?;
-        let network = Network::new(plan, config.input_shape, options.threads.max(1));
+        let network = Network::new(plan, options.threads.max(1));
         let decoder = Decoder::new(&config);
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);

@@ -34,18 +34,13 @@ pub(crate) fn plain_f32(t: &Tensor) -> &[f32] {
 pub struct Network {
     plan: Plan,
     executor: Executor,
-    shape: [usize; 4],
 }
 
 impl Network {
     /// `threads` above 1 uses tract-linalg's multithreaded matrix products.
-    pub fn new(plan: Plan, shape: [usize; 4], threads: usize) -> Self {
+    pub fn new(plan: Plan, threads: usize) -> Self {
         let executor = if threads > 1 { Executor::multithread(threads) } else { Executor::SingleThread };
-        Network { plan, executor, shape }
-    }
-
-    pub fn input_shape(&self) -> [usize; 4] {
-        self.shape
+        Network { plan, executor }
     }
 
     /// Runs on `input` and hands the tensor back unchanged with the outputs, so the
