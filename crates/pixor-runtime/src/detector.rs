@@ -8,7 +8,8 @@ use pixor_geometry::BevBox;
 use tract_onnx::prelude::*;
 
 use crate::decode::{Candidate, Decoder};
-use crate::network::{Network, NetworkOutput};
+use crate::backend::{Backend, Runner};
+use crate::network::NetworkOutput;
 use crate::voxelize::{VoxelStats, Voxelizer};
 use crate::RuntimeError;
 
@@ -56,8 +57,9 @@ pub struct FrameResult {
 /// Overrides of the model's own settings.
 #[derive(Debug, Clone, Default)]
 pub struct DetectorOptions {
-    /// Threads for the network (tract); 0 or 1 means one.
+    /// Threads for the network; 0 or 1 means one.
     pub threads: usize,
+    pub backend: Backend,
     pub score_threshold: Option<f32>,
     pub nms_iou: Option<f32>,
 }
@@ -65,7 +67,7 @@ pub struct DetectorOptions {
 pub struct Detector {
     config: DetectorConfig,
     voxelizer: Voxelizer,
-    network: Network,
+    network: Runner,
     decoder: Decoder,
     /// The network input, written in place frame after frame.
     bev: Option<Tensor>,
@@ -76,17 +78,14 @@ pub struct Detector {
 
 impl Detector {
     pub fn load(path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
-        let (config, plan) = crate::model::load(path)?;
-        Self::new(config, plan, options).map_err(|e| match e {
-            RuntimeError::Voxelize(v) => RuntimeError::Model { path: path.display().to_string(), reason: v.to_string() },
-            other => other,
-        })
+        let bytes = crate::model::read_bytes(path)?;
+        Self::from_bytes(&bytes, path, options)
     }
 
-    fn new(config: DetectorConfig, plan: crate::model::Plan, options: &DetectorOptions) -> Result<Self, RuntimeError> {
-        let voxelizer = Voxelizer::new(&config)?;
-        let network = Network::new(plan, options.threads.max(1));
-        let decoder = Decoder::new(&config);
+    /// As [`Self::load`], from the model's bytes; `path` names it in errors.
+    pub fn from_bytes(bytes: &[u8], path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        let (config, proto) = crate::model::check_bytes(bytes, path)?;
+        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model { path: path.display().to_string(), reason: e.to_string() })?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
         for (name, v) in [("score threshold", score_threshold), ("NMS IoU threshold", nms_iou)] {
@@ -94,12 +93,24 @@ impl Detector {
                 return Err(RuntimeError::Options(format!("the {name} {v} is not in [0, 1]")));
             }
         }
+        let network = Runner::new(&options.backend, (&proto, bytes), &config, options.threads.max(1), path)?;
+        let decoder = Decoder::new(&config);
         let nms_iou = nms_iou as f64;
         Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })
     }
 
     pub fn config(&self) -> &DetectorConfig {
         &self.config
+    }
+
+    /// The score threshold and NMS IoU threshold in effect (the model's, or the overrides).
+    pub fn thresholds(&self) -> (f32, f64) {
+        (self.score_threshold, self.nms_iou)
+    }
+
+    /// The last frame's candidates, the boxes NMS chose among, best first.
+    pub fn last_candidates(&self) -> &[Candidate] {
+        &self.candidates
     }
 
     /// The input tensor of the last frame (exactly what the network got), if any.

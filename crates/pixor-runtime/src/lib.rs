@@ -7,15 +7,23 @@
 //! above the threshold ([`decode`]) and keeps the best by exact oriented-box NMS
 //! (`pixor_geometry`).
 //!
+//! The network can run on onnxruntime instead ([`backend`]), with the `ort` cargo
+//! feature: onnxruntime's shared library is loaded at run time, for cross-runtime
+//! verification. Without the feature the crate is pure Rust.
+//!
 //! This crate knows nothing of the builder: a deployment ships the runtime and a
 //! `.onnx` file, nothing else.
 
+pub mod backend;
 pub mod decode;
 pub mod detector;
 pub mod model;
 pub mod network;
+#[cfg(feature = "ort")]
+pub mod onnxruntime;
 pub mod voxelize;
 
+pub use backend::Backend;
 pub use detector::{Detection, Detector, DetectorOptions, FrameResult, StageTimings};
 pub use network::NetworkOutput;
 pub use pixor_config::DetectorConfig;

@@ -12,7 +12,7 @@ use crate::RuntimeError;
 /// The optimized, runnable network of one model file.
 pub type Plan = Arc<TypedRunnableModel>;
 
-fn model_error(path: &Path, reason: impl Into<String>) -> RuntimeError {
+pub(crate) fn model_error(path: &Path, reason: impl Into<String>) -> RuntimeError {
     RuntimeError::Model { path: path.display().to_string(), reason: reason.into() }
 }
 
@@ -67,16 +67,30 @@ fn declared_input_shape(proto: &pb::ModelProto, path: &Path) -> Result<Vec<i64>,
     static_dims(input, path)
 }
 
-/// Reads, checks and optimizes a model. The input fact is set to the configured
+/// Reads, checks and optimizes a model for tract. The input fact is set to the configured
 /// concrete shape: a symbolic batch makes tract switch to a far slower convolution.
 pub fn load(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
-    let bytes = std::fs::read(path).map_err(|e| model_error(path, e.to_string()))?;
+    let bytes = read_bytes(path)?;
     load_bytes(&bytes, path)
 }
 
 pub fn load_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
-    let onnx = tract_onnx::onnx();
-    let proto = onnx.proto_model_for_read(&mut &*bytes).map_err(|e| model_error(path, format!("not an ONNX model: {e}")))?;
+    let (config, proto) = check_bytes(bytes, path)?;
+    let plan = tract_plan(&proto, &config, path)?;
+    Ok((config, plan))
+}
+
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, RuntimeError> {
+    std::fs::read(path).map_err(|e| model_error(path, e.to_string()))
+}
+
+/// Parses a model and checks it against its own `pixor.config`: one static float input of
+/// the configured shape, outputs `cls` and `reg` of the shapes the config implies. Every
+/// backend runs only models that pass this.
+pub fn check_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, pb::ModelProto), RuntimeError> {
+    let proto = tract_onnx::onnx()
+        .proto_model_for_read(&mut &*bytes)
+        .map_err(|e| model_error(path, format!("not an ONNX model: {e}")))?;
     let config = read_config(&proto, path)?;
     let declared = declared_input_shape(&proto, path)?;
     let expected: Vec<i64> = config.input_shape.iter().map(|&d| d as i64).collect();
@@ -87,11 +101,14 @@ pub fn load_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, Plan), R
         ));
     }
     check_outputs(&proto, &config, path)?;
-    let plan = (|| -> TractResult<Plan> {
-        let mut model = onnx.model_for_proto_model(&proto)?;
+    Ok((config, proto))
+}
+
+pub(crate) fn tract_plan(proto: &pb::ModelProto, config: &DetectorConfig, path: &Path) -> Result<Plan, RuntimeError> {
+    (|| -> TractResult<Plan> {
+        let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
         model.set_input_fact(0, f32::fact(config.input_shape).into())?;
         model.into_optimized()?.into_runnable()
     })()
-    .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))?;
-    Ok((config, plan))
+    .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))
 }

@@ -8,29 +8,31 @@ use tract_onnx::prelude::*;
 use crate::model::Plan;
 use crate::RuntimeError;
 
-/// The network's two maps for one frame, NCHW float32.
+/// The network's two maps for one frame, NCHW float32, whichever runtime computed them.
+#[derive(Debug, Clone)]
 pub struct NetworkOutput {
     /// Score probabilities, (1, 1, H/4, W/4).
-    pub cls: Tensor,
+    pub cls: Vec<f32>,
     /// Normalized geometry, (1, 6, H/4, W/4).
-    pub reg: Tensor,
+    pub reg: Vec<f32>,
 }
 
 impl NetworkOutput {
     pub fn cls(&self) -> &[f32] {
-        plain_f32(&self.cls)
+        &self.cls
     }
 
     pub fn reg(&self) -> &[f32] {
-        plain_f32(&self.reg)
+        &self.reg
     }
 }
 
-/// The data of a float32 tensor that lives in ordinary memory; tract's CPU outputs always do.
+/// The data of a float32 tensor that lives in ordinary memory; tract's CPU tensors always do.
 pub(crate) fn plain_f32(t: &Tensor) -> &[f32] {
     t.try_as_plain_ram().ok().and_then(|v| v.as_slice::<f32>().ok()).unwrap_or(&[])
 }
 
+/// tract's optimized plan of the network.
 pub struct Network {
     plan: Plan,
     executor: Executor,
@@ -48,12 +50,12 @@ impl Network {
     pub fn run(&self, input: Tensor) -> Result<(Tensor, NetworkOutput), RuntimeError> {
         let shared = Arc::new(input);
         let result = multithread_tract_scope(self.executor.clone(), || self.plan.run(tvec![TValue::from_const(shared.clone())]));
-        let mut outputs = result.map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+        let mut outputs = result.map_err(|e| RuntimeError::Network(format!("tract: {e:#}")))?;
         // The plan dropped its references when the run ended; if it kept one, copy.
         let input = Arc::try_unwrap(shared).unwrap_or_else(|arc| (*arc).clone());
         let (Some(reg), Some(cls)) = (outputs.pop(), outputs.pop()) else {
-            return Err(RuntimeError::Network("the network returned fewer than two outputs".into()));
+            return Err(RuntimeError::Network("tract: the network returned fewer than two outputs".into()));
         };
-        Ok((input, NetworkOutput { cls: cls.into_tensor(), reg: reg.into_tensor() }))
+        Ok((input, NetworkOutput { cls: plain_f32(&cls).to_vec(), reg: plain_f32(&reg).to_vec() }))
     }
 }

@@ -74,3 +74,31 @@ pub fn run_tool(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> Strin
     }
     stdout
 }
+
+/// The onnxruntime shared library for cross-runtime tests: `ORT_DYLIB_PATH`, else the one
+/// the venv's onnxruntime wheel ships. `None` (with a note) when absent and not required.
+pub fn ort_library() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    let lib = workspace_root().join(".venv/lib");
+    let found = std::fs::read_dir(&lib).into_iter().flatten().flatten().find_map(|python| {
+        let capi = python.path().join("site-packages/onnxruntime/capi");
+        let mut libs: Vec<PathBuf> = std::fs::read_dir(capi)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("libonnxruntime.so")))
+            .collect();
+        libs.sort();
+        libs.pop()
+    });
+    if found.is_none() {
+        if python_required() {
+            panic!("PIXOR_REQUIRE_PYTHON=1 but no libonnxruntime.so under {} (and ORT_DYLIB_PATH unset)", lib.display());
+        }
+        eprintln!("SKIPPED: no onnxruntime library under {} (run .ci/run or set ORT_DYLIB_PATH)", lib.display());
+    }
+    found
+}

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use pixor_kitti::{Calib, CarPrior, LidarBox};
+use super::backend_args::{BackendName, OrtArgs};
 use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -46,6 +47,11 @@ pub struct DetectArgs {
     /// Threads for the network.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: u16,
+    /// The runtime that computes the network; every other stage is the same Rust code.
+    #[arg(long, value_enum, default_value_t = BackendName::Tract)]
+    backend: BackendName,
+    #[command(flatten)]
+    ort: OrtArgs,
     /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
     #[arg(long)]
     dump: Option<PathBuf>,
@@ -79,8 +85,23 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-fn frame_name(path: &Path) -> String {
+pub fn frame_name(path: &Path) -> String {
     path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// Refuses inputs whose outputs would collide: one file per frame name.
+pub fn check_unique_frames(files: &[PathBuf]) -> anyhow::Result<()> {
+    let mut stems: Vec<(String, &PathBuf)> = files.iter().map(|f| (frame_name(f), f)).collect();
+    stems.sort();
+    if let Some(w) = stems.windows(2).find(|w| w[0].0 == w[1].0) {
+        bail!(
+            "{} and {} are both frame {}: run them separately (e.g. velodyne/ and velodyne_reduced/)",
+            w[0].1.display(),
+            w[1].1.display(),
+            w[0].0
+        );
+    }
+    Ok(())
 }
 
 fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> anyhow::Result<()> {
@@ -175,17 +196,13 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         bail!("--format kitti needs --calib-dir (KITTI labels are in the camera frame)");
     }
     let files = expand_inputs(&args.inputs)?;
-    let mut stems: Vec<(String, &PathBuf)> = files.iter().map(|f| (frame_name(f), f)).collect();
-    stems.sort();
-    if let Some(w) = stems.windows(2).find(|w| w[0].0 == w[1].0) {
-        bail!(
-            "{} and {} would both write frame {}: run them separately (e.g. velodyne/ and velodyne_reduced/)",
-            w[0].1.display(),
-            w[1].1.display(),
-            w[0].0
-        );
-    }
-    let options = DetectorOptions { threads: args.threads as usize, score_threshold: args.score_threshold, nms_iou: args.nms_iou };
+    check_unique_frames(&files)?;
+    let options = DetectorOptions {
+        threads: args.threads as usize,
+        score_threshold: args.score_threshold,
+        nms_iou: args.nms_iou,
+        backend: args.ort.select(args.backend)?,
+    };
     let detector = Detector::load(&args.model, &options)?;
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;

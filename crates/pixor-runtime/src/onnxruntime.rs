@@ -1,0 +1,71 @@
+//! Running the network with onnxruntime, loaded at run time from a shared library (`ort` feature).
+//!
+//! The library is the one the onnxruntime Python wheel ships (`onnxruntime/capi/
+//! libonnxruntime.so.*`) or any other build of the same API version; it is named by the
+//! caller or by `ORT_DYLIB_PATH`, never searched for, so which binary ran is never a guess.
+
+use std::path::{Path, PathBuf};
+
+use ort::session::builder::GraphOptimizationLevel;
+use ort::session::Session;
+use ort::value::TensorRef;
+
+use crate::network::NetworkOutput;
+use crate::RuntimeError;
+
+/// The environment variable that names the onnxruntime library when the caller does not.
+pub const DYLIB_ENV: &str = "ORT_DYLIB_PATH";
+
+/// The library to load: `explicit` if given, else `$ORT_DYLIB_PATH`.
+pub fn library_path(explicit: Option<&Path>) -> Result<PathBuf, RuntimeError> {
+    if let Some(path) = explicit {
+        return Ok(path.to_path_buf());
+    }
+    match std::env::var_os(DYLIB_ENV) {
+        Some(p) if !p.is_empty() => Ok(PathBuf::from(p)),
+        _ => Err(RuntimeError::Options(format!(
+            "no onnxruntime library named: set {DYLIB_ENV} to a libonnxruntime.so (the onnxruntime Python wheel ships one in onnxruntime/capi/)"
+        ))),
+    }
+}
+
+fn ort_error(what: &str, e: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Network(format!("onnxruntime: {what}: {e}"))
+}
+
+/// An onnxruntime session of one model, with its input shape.
+pub struct OrtNetwork {
+    session: Session,
+    input_shape: Vec<i64>,
+}
+
+impl OrtNetwork {
+    /// Loads `library` (once per process: onnxruntime's API is a process-wide singleton,
+    /// so a second, different path is refused) and builds a session of `model_bytes`.
+    pub fn new(model_bytes: &[u8], input_shape: &[usize], threads: usize, library: &Path) -> Result<Self, RuntimeError> {
+        if !library.is_file() {
+            return Err(RuntimeError::Options(format!("{}: no such onnxruntime library", library.display())));
+        }
+        let builder = ort::init_from(library).map_err(|e| RuntimeError::Options(format!("{}: {e}", library.display())))?;
+        let environment = builder.with_name("pixor").build().map_err(|e| ort_error("creating the environment", e))?;
+        let session = Session::builder(&environment)
+            .and_then(|b| b.with_optimization_level(GraphOptimizationLevel::All).map_err(Into::into))
+            .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
+            .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_memory(model_bytes))
+            .map_err(|e| ort_error("building the session", e))?;
+        Ok(OrtNetwork { session, input_shape: input_shape.iter().map(|&d| d as i64).collect() })
+    }
+
+    /// Runs on `input` (the configured input shape, NCHW float32).
+    pub fn run(&mut self, input: &[f32]) -> Result<NetworkOutput, RuntimeError> {
+        let tensor = TensorRef::from_array_view((self.input_shape.clone(), input)).map_err(|e| ort_error("wrapping the input", e))?;
+        let outputs = self.session.run(ort::inputs![tensor]).map_err(|e| ort_error("running", e))?;
+        let extract = |name: &str| -> Result<Vec<f32>, RuntimeError> {
+            let value = outputs.get(name).ok_or_else(|| ort_error("reading outputs", format!("no output {name}")))?;
+            let (_, data) = value.try_extract_tensor::<f32>().map_err(|e| ort_error(&format!("reading output {name}"), e))?;
+            Ok(data.to_vec())
+        };
+        Ok(NetworkOutput { cls: extract("cls")?, reg: extract("reg")? })
+    }
+}

@@ -1,0 +1,96 @@
+//! The voxel stage: two NCHW input tensors compared bit for bit.
+
+use serde::Serialize;
+
+/// At most this many differing cells are listed in a report.
+pub const LISTED_CELLS: usize = 10;
+
+/// One cell where the tensors differ.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellDifference {
+    pub channel: usize,
+    pub row: usize,
+    pub col: usize,
+    pub ours: f32,
+    pub reference: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VoxelReport {
+    /// Cells compared (C × H × W); 0 when the shapes disagree.
+    pub cells: usize,
+    pub differing: usize,
+    /// The first [`LISTED_CELLS`] differing cells in memory order.
+    pub first_differences: Vec<CellDifference>,
+    /// Set when the tensors cannot be compared at all.
+    pub shape_error: Option<String>,
+    pub ok: bool,
+}
+
+/// Compares `ours` with `reference`, both laid out as `shape` = (1, C, H, W).
+/// Bit equality, so −0.0 ≠ 0.0 and NaN = NaN of the same payload.
+pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> VoxelReport {
+    let cells = shape.iter().product::<usize>();
+    if ours.len() != cells || reference.len() != cells {
+        return VoxelReport {
+            cells: 0,
+            differing: 0,
+            first_differences: Vec::new(),
+            shape_error: Some(format!(
+                "shape {shape:?} has {cells} cells, ours has {}, the reference {}",
+                ours.len(),
+                reference.len()
+            )),
+            ok: false,
+        };
+    }
+    let (h, w) = (shape[2], shape[3]);
+    let mut differing = 0;
+    let mut first_differences = Vec::new();
+    for (i, (a, b)) in ours.iter().zip(reference).enumerate() {
+        if a.to_bits() != b.to_bits() {
+            differing += 1;
+            if first_differences.len() < LISTED_CELLS {
+                first_differences.push(CellDifference { channel: i / (h * w), row: i / w % h, col: i % w, ours: *a, reference: *b });
+            }
+        }
+    }
+    VoxelReport { cells, differing, first_differences, shape_error: None, ok: differing == 0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_tensors_pass_and_a_flipped_cell_is_located() {
+        let shape = [1, 2, 3, 4];
+        let a = vec![0.0f32; 24];
+        assert!(compare_voxels(&a, &a, shape).ok);
+        let mut b = a.clone();
+        b[12 + 2 * 4 + 3] = 1.0; // channel 1, row 2, column 3 of 3 × 4
+        let r = compare_voxels(&a, &b, shape);
+        assert!(!r.ok);
+        assert_eq!(r.differing, 1);
+        assert_eq!(r.first_differences, vec![CellDifference { channel: 1, row: 2, col: 3, ours: 0.0, reference: 1.0 }]);
+    }
+
+    #[test]
+    fn negative_zero_is_a_difference() {
+        let r = compare_voxels(&[0.0], &[-0.0], [1, 1, 1, 1]);
+        assert_eq!(r.differing, 1);
+    }
+
+    #[test]
+    fn lists_at_most_ten_but_counts_all() {
+        let r = compare_voxels(&[1.0; 30], &[0.0; 30], [1, 1, 5, 6]);
+        assert_eq!((r.differing, r.first_differences.len()), (30, LISTED_CELLS));
+    }
+
+    #[test]
+    fn a_length_mismatch_is_reported_not_panicked() {
+        let r = compare_voxels(&[0.0; 3], &[0.0; 4], [1, 1, 2, 2]);
+        assert!(!r.ok);
+        assert!(r.shape_error.unwrap().contains("ours has 3"));
+    }
+}
