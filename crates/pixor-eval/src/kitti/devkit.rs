@@ -1,0 +1,221 @@
+//! The devkit's per-class evaluation, function by function: `cleanData`,
+//! `computeStatistics`, `getThresholds` and `eval_class` of `evaluate_object.cpp`.
+
+use super::{Difficulty, KittiFrame, KittiOptions, MIN_OVERLAP};
+use crate::image_plane::overlap_of_first;
+
+/// `cleanData`: 0 counted, 1 ignored (neighbour class or too hard), -1 not evaluated.
+fn clean_data(frame: &KittiFrame, difficulty: Difficulty) -> (Vec<i8>, Vec<i8>, usize) {
+    let (min_height, max_occlusion, max_truncation) = difficulty.limits();
+    let mut n_gt = 0;
+    let ignored_gt = frame
+        .gt
+        .iter()
+        .zip(frame.gt_labels)
+        .map(|(g, label)| {
+            let valid_class = if g.is("Car") {
+                1
+            } else if g.is("Van") {
+                0
+            } else {
+                -1
+            };
+            let height = g.bbox[3] - g.bbox[1];
+            let too_hard = label.occluded > max_occlusion
+                || label.truncated > max_truncation
+                || height < min_height;
+            match (valid_class, too_hard) {
+                (1, false) => {
+                    n_gt += 1;
+                    0
+                }
+                (0, _) | (1, true) => 1,
+                _ => -1,
+            }
+        })
+        .collect();
+    let ignored_det = frame
+        .det
+        .iter()
+        .map(|d| {
+            // The devkit stores a detection's height in an int32_t, truncating it.
+            let height = (d.bbox[1] - d.bbox[3]).abs().trunc();
+            if height < min_height {
+                1
+            } else if d.is("Car") {
+                0
+            } else {
+                -1
+            }
+        })
+        .collect();
+    (ignored_gt, ignored_det, n_gt)
+}
+
+#[derive(Default)]
+struct Statistics {
+    tp: usize,
+    fp: usize,
+    /// Scores of the true positives (for the recall thresholds).
+    scores: Vec<f64>,
+}
+
+/// `computeStatistics`: without `threshold` (recall pass) each ground truth takes its
+/// highest-scoring overlapping detection; with it (precision pass) the most
+/// overlapping one among those scoring at least `threshold`, and false positives count.
+fn compute_statistics(
+    frame: &KittiFrame,
+    ignored_gt: &[i8],
+    ignored_det: &[i8],
+    threshold: Option<f64>,
+    options: &KittiOptions,
+) -> Statistics {
+    let compute_fp = threshold.is_some();
+    let below_threshold: Vec<bool> = frame
+        .scores
+        .iter()
+        .map(|&s| threshold.is_some_and(|t| s < t))
+        .collect();
+    let mut assigned = vec![false; frame.det.len()];
+    let mut stat = Statistics::default();
+    for (g, &gt_state) in ignored_gt.iter().enumerate() {
+        if gt_state == -1 {
+            continue;
+        }
+        let mut det_idx = None;
+        let mut best_score = f64::NEG_INFINITY;
+        let mut max_overlap = 0.0;
+        let mut assigned_ignored_det = false;
+        for d in 0..frame.det.len() {
+            if ignored_det[d] == -1 || assigned[d] || below_threshold[d] {
+                continue;
+            }
+            let overlap = frame.overlaps[d][g];
+            if overlap <= MIN_OVERLAP {
+                continue;
+            }
+            if !compute_fp {
+                if frame.scores[d] > best_score {
+                    det_idx = Some(d);
+                    best_score = frame.scores[d];
+                }
+            } else if (overlap > max_overlap || assigned_ignored_det) && ignored_det[d] == 0 {
+                max_overlap = overlap;
+                det_idx = Some(d);
+                assigned_ignored_det = false;
+            } else if det_idx.is_none() && ignored_det[d] == 1 {
+                det_idx = Some(d);
+                assigned_ignored_det = true;
+            }
+        }
+        match det_idx {
+            // A missed counted ground truth (the devkit's FN) only matters through n_gt.
+            None => {}
+            Some(d) if gt_state == 1 || ignored_det[d] == 1 => assigned[d] = true,
+            Some(d) => {
+                stat.tp += 1;
+                stat.scores.push(frame.scores[d]);
+                assigned[d] = true;
+            }
+        }
+    }
+    if compute_fp {
+        let open = |assigned: &[bool], d: usize| {
+            !(assigned[d] || ignored_det[d] != 0 || below_threshold[d])
+        };
+        stat.fp = (0..frame.det.len()).filter(|&d| open(&assigned, d)).count();
+        if options.dontcare_image_overlap {
+            for dc in frame.gt.iter().filter(|g| g.is("DontCare")) {
+                for d in 0..frame.det.len() {
+                    if open(&assigned, d)
+                        && overlap_of_first(&frame.det[d].bbox, &dc.bbox) > MIN_OVERLAP
+                    {
+                        assigned[d] = true;
+                        stat.fp -= 1;
+                    }
+                }
+            }
+        }
+    }
+    stat
+}
+
+/// The score thresholds at which precision is sampled, one per recall sample point
+/// `k / (n_sample - 1)`, highest score first.
+///
+/// From `n_gt >= n_sample` on this is the devkit's `getThresholds` verbatim: each sample
+/// takes the next true positive whose recall is nearest to it. With fewer ground truths
+/// than samples that rule runs out of true positives before the samples (4 perfect
+/// detections would give R40 = 3/40), so there each sample takes the first true positive
+/// whose recall reaches it (one may serve several samples) and sampling stops past the
+/// highest recall: the interpolated AP the devkit approximates.
+pub(crate) fn get_thresholds(scores: &mut [f64], n_gt: usize, n_sample: usize) -> Vec<f64> {
+    scores.sort_by(|a, b| b.total_cmp(a));
+    if n_gt < n_sample {
+        let steps = n_sample - 1;
+        // Integer comparisons: recall (i + 1) / n_gt reaches sample k / steps.
+        return (0..n_sample)
+            .map_while(|k| {
+                (0..scores.len())
+                    .find(|&i| (i + 1) * steps >= k * n_gt)
+                    .map(|i| scores[i])
+            })
+            .collect();
+    }
+    let mut thresholds = Vec::new();
+    let mut current_recall = 0.0;
+    for i in 0..scores.len() {
+        let l_recall = (i + 1) as f64 / n_gt as f64;
+        let last = i + 1 == scores.len();
+        let r_recall = if last {
+            l_recall
+        } else {
+            (i + 2) as f64 / n_gt as f64
+        };
+        if (r_recall - current_recall) < (current_recall - l_recall) && !last {
+            continue;
+        }
+        thresholds.push(scores[i]);
+        current_recall += 1.0 / (n_sample as f64 - 1.0);
+    }
+    thresholds
+}
+
+/// `eval_class`: precision at `n_sample` recall points (the envelope, zero past the
+/// highest recall reached) and the number of counted ground truths.
+pub(super) fn eval_class(
+    frames: &[KittiFrame],
+    difficulty: Difficulty,
+    n_sample: usize,
+    options: &KittiOptions,
+) -> (Vec<f64>, usize) {
+    let mut n_gt = 0;
+    let mut scores = Vec::new();
+    let mut cleaned = Vec::with_capacity(frames.len());
+    for frame in frames {
+        let (ignored_gt, ignored_det, frame_gt) = clean_data(frame, difficulty);
+        n_gt += frame_gt;
+        scores.extend(compute_statistics(frame, &ignored_gt, &ignored_det, None, options).scores);
+        cleaned.push((ignored_gt, ignored_det));
+    }
+    let thresholds = get_thresholds(&mut scores, n_gt, n_sample);
+    let mut precision = vec![0.0; n_sample];
+    for (t, &threshold) in thresholds.iter().enumerate().take(n_sample) {
+        let (mut tp, mut fp) = (0, 0);
+        for (frame, (ignored_gt, ignored_det)) in frames.iter().zip(&cleaned) {
+            let stat = compute_statistics(frame, ignored_gt, ignored_det, Some(threshold), options);
+            tp += stat.tp;
+            fp += stat.fp;
+        }
+        // The devkit divides unguarded; no detection at all can only mean precision 0 here.
+        precision[t] = if tp + fp == 0 {
+            0.0
+        } else {
+            tp as f64 / (tp + fp) as f64
+        };
+    }
+    for t in (0..thresholds.len().min(n_sample).saturating_sub(1)).rev() {
+        precision[t] = precision[t].max(precision[t + 1]);
+    }
+    (precision, n_gt)
+}

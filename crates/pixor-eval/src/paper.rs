@@ -1,0 +1,254 @@
+//! The PIXOR paper's metric: BEV AP on Car by range (0–30, 30–50, 50–70, 0–70 m), at IoU
+//! 0.7 and averaged over IoU 0.5:0.05:0.95, with one-to-one greedy matching by score.
+
+use pixor_geometry::{iou, BevBox};
+
+use crate::curve::{Outcome, PrCurve};
+use crate::image_plane::{centre_in_image, image_box, overlap_of_first};
+use crate::Frame;
+
+/// IoU thresholds of AP_avg: 0.5, 0.55, ..., 0.95 (written out so none is off by rounding).
+pub const IOU_THRESHOLDS: [f64; 10] = [0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95];
+
+/// The paper's headline threshold.
+pub const HEADLINE_IOU: f64 = 0.7;
+
+/// Share of a detection's image box inside a DontCare region above which an unmatched
+/// detection is ignored: the devkit's criterion for DontCare areas (its Car overlap 0.7).
+pub const DONTCARE_OVERLAP: f64 = 0.7;
+
+/// Classes whose boxes neither count as ground truth nor make a detection false.
+const IGNORED_CLASSES: [&str; 3] = ["Van", "Truck", "Tram"];
+
+/// A distance band, `min <= d < max` metres from the sensor in the BEV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeBin {
+    pub name: &'static str,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl RangeBin {
+    pub fn contains(&self, distance: f64) -> bool {
+        (self.min..self.max).contains(&distance)
+    }
+}
+
+/// The paper's bins, in its table order.
+pub const RANGE_BINS: [RangeBin; 4] = [
+    RangeBin {
+        name: "0-30",
+        min: 0.0,
+        max: 30.0,
+    },
+    RangeBin {
+        name: "30-50",
+        min: 30.0,
+        max: 50.0,
+    },
+    RangeBin {
+        name: "50-70",
+        min: 50.0,
+        max: 70.0,
+    },
+    RangeBin {
+        name: "0-70",
+        min: 0.0,
+        max: 70.0,
+    },
+];
+
+/// The evaluated region of the LiDAR ground plane, closed intervals in metres.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Roi {
+    pub x: [f64; 2],
+    pub y: [f64; 2],
+}
+
+impl Roi {
+    /// The region of the paper's KITTI configuration (`models/*.toml`): 70 m ahead, ±40 m.
+    pub const PAPER: Roi = Roi {
+        x: [0.0, 70.0],
+        y: [-40.0, 40.0],
+    };
+
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (self.x[0]..=self.x[1]).contains(&x) && (self.y[0]..=self.y[1]).contains(&y)
+    }
+}
+
+/// The metric of one range bin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeResult {
+    pub bin: RangeBin,
+    /// Car ground truths counted in this bin (the recall denominator).
+    pub ground_truth: usize,
+    /// One curve per [`IOU_THRESHOLDS`] entry; `None` when the bin has no ground truth.
+    pub curves: Vec<Option<PrCurve>>,
+}
+
+impl RangeResult {
+    /// AP at one of the [`IOU_THRESHOLDS`].
+    pub fn ap_at(&self, threshold: f64) -> Option<f64> {
+        let index = IOU_THRESHOLDS
+            .iter()
+            .position(|t| (t - threshold).abs() < 1e-9)?;
+        self.curves[index].as_ref().map(PrCurve::average_precision)
+    }
+
+    /// Mean AP over [`IOU_THRESHOLDS`].
+    pub fn ap_avg(&self) -> Option<f64> {
+        let aps: Option<Vec<f64>> = self
+            .curves
+            .iter()
+            .map(|c| c.as_ref().map(PrCurve::average_precision))
+            .collect();
+        aps.map(|aps| aps.iter().sum::<f64>() / aps.len() as f64)
+    }
+}
+
+/// A ground truth seen by the paper metric, in the LiDAR frame.
+struct GroundTruth {
+    bev: BevBox,
+    distance: f64,
+    /// A Car inside the ROI whose centre is in the image; everything else is ignored.
+    counted: bool,
+}
+
+struct Detection {
+    bev: BevBox,
+    score: f64,
+    distance: f64,
+    in_dontcare: bool,
+}
+
+/// One frame reduced to what the metric reads, with its detection × ground truth IoUs.
+struct PreparedFrame {
+    ground_truth: Vec<GroundTruth>,
+    /// Sorted by descending score (ties keep file order).
+    detections: Vec<Detection>,
+    ious: Vec<Vec<f64>>,
+}
+
+/// Evaluates every bin of [`RANGE_BINS`] at every threshold of [`IOU_THRESHOLDS`].
+pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Vec<RangeResult> {
+    let prepared: Vec<PreparedFrame> = frames.iter().map(|f| prepare(f, roi)).collect();
+    RANGE_BINS
+        .iter()
+        .map(|bin| {
+            let ground_truth = prepared
+                .iter()
+                .flat_map(|f| &f.ground_truth)
+                .filter(|g| g.counted && bin.contains(g.distance))
+                .count();
+            let curves = IOU_THRESHOLDS
+                .iter()
+                .map(|&threshold| {
+                    let outcomes: Vec<Outcome> = prepared
+                        .iter()
+                        .flat_map(|f| match_frame(f, bin, threshold))
+                        .collect();
+                    PrCurve::from_outcomes(&outcomes, ground_truth)
+                })
+                .collect();
+            RangeResult {
+                bin: *bin,
+                ground_truth,
+                curves,
+            }
+        })
+        .collect()
+}
+
+/// Greedy one-to-one matching in one bin: each detection, best score first, takes the
+/// unmatched counted ground truth of this bin it overlaps most, if above `threshold`.
+/// A detection left over is ignored when it overlaps a ground truth not counted here
+/// (another class, another bin, outside the ROI) or lies in a DontCare area; else false.
+fn match_frame(frame: &PreparedFrame, bin: &RangeBin, threshold: f64) -> Vec<Outcome> {
+    let counted: Vec<bool> = frame
+        .ground_truth
+        .iter()
+        .map(|g| g.counted && bin.contains(g.distance))
+        .collect();
+    let mut matched = vec![false; frame.ground_truth.len()];
+    let mut outcomes = Vec::new();
+    for (d, detection) in frame.detections.iter().enumerate() {
+        if !bin.contains(detection.distance) {
+            continue;
+        }
+        let ious = &frame.ious[d];
+        let best = (0..ious.len())
+            .filter(|&g| counted[g] && !matched[g] && ious[g] > threshold)
+            .max_by(|&a, &b| ious[a].total_cmp(&ious[b]));
+        if let Some(g) = best {
+            matched[g] = true;
+            outcomes.push(Outcome {
+                score: detection.score,
+                true_positive: true,
+            });
+            continue;
+        }
+        let on_ignored = (0..ious.len()).any(|g| !counted[g] && ious[g] > threshold);
+        if !on_ignored && !detection.in_dontcare {
+            outcomes.push(Outcome {
+                score: detection.score,
+                true_positive: false,
+            });
+        }
+    }
+    outcomes
+}
+
+fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
+    let calib = &frame.calib;
+    let mut ground_truth = Vec::new();
+    let mut dontcare = Vec::new();
+    for label in &frame.ground_truth {
+        let is_car = label.kind.eq_ignore_ascii_case("Car");
+        if label.kind.eq_ignore_ascii_case("DontCare") {
+            dontcare.push(label.bbox);
+        } else if is_car
+            || IGNORED_CLASSES
+                .iter()
+                .any(|c| label.kind.eq_ignore_ascii_case(c))
+        {
+            let b = calib.label_to_lidar(label);
+            let bev = BevBox::new(b.x, b.y, b.yaw, b.w, b.l);
+            let counted =
+                is_car && roi.contains(b.x, b.y) && centre_in_image(&b, calib, frame.image_size);
+            ground_truth.push(GroundTruth {
+                bev,
+                distance: b.x.hypot(b.y),
+                counted,
+            });
+        }
+    }
+    let mut detections: Vec<Detection> = frame
+        .predictions
+        .iter()
+        .filter(|p| p.kind.eq_ignore_ascii_case("Car"))
+        .filter(|p| {
+            roi.contains(p.bev.x, p.bev.y) && centre_in_image(&p.lidar, calib, frame.image_size)
+        })
+        .map(|p| Detection {
+            bev: p.bev,
+            score: p.score,
+            distance: p.bev.x.hypot(p.bev.y),
+            in_dontcare: image_box(p, calib, frame.image_size).is_some_and(|b| {
+                dontcare
+                    .iter()
+                    .any(|dc| overlap_of_first(&b, dc) > DONTCARE_OVERLAP)
+            }),
+        })
+        .collect();
+    detections.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let ious = detections
+        .iter()
+        .map(|d| ground_truth.iter().map(|g| iou(&d.bev, &g.bev)).collect())
+        .collect();
+    PreparedFrame {
+        ground_truth,
+        detections,
+        ious,
+    }
+}
