@@ -52,6 +52,8 @@ impl GraphBuilder {
     }
 
     /// A square convolution with symmetric padding `pad`.
+    // The arguments are the ones a Conv2d reads as; a struct would only rename them.
+    #[allow(clippy::too_many_arguments)]
     pub fn conv(&mut self, name: &str, x: NodeId, out: usize, kernel: usize, stride: usize, pad: usize, bias: bool) -> Result<NodeId, BuildError> {
         let op = Op::Conv(Conv { out_channels: out, kernel: [kernel; 2], stride: [stride; 2], pads: [pad; 4], bias });
         self.add(name, op, &[x])

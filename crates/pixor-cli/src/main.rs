@@ -20,6 +20,12 @@ enum Command {
     Inspect(cmd::inspect::InspectArgs),
     /// Detect cars in LiDAR sweeps with an exported model.
     Detect(cmd::detect::DetectArgs),
+    /// Evaluate detections against KITTI labels: the paper's BEV AP by range and KITTI's official BEV AP.
+    Eval(cmd::eval::EvalArgs),
+    /// Check a model stage by stage: voxels against numpy, tract against onnxruntime.
+    Verify(cmd::verify::VerifyArgs),
+    /// Draw a sweep's bird's-eye view with detections and ground truth as a PNG.
+    Render(cmd::render::RenderArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -28,6 +34,9 @@ fn main() -> std::process::ExitCode {
         Command::Export(args) => cmd::export::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Detect(args) => cmd::detect::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
+        Command::Verify(args) => cmd::verify::run(args),
+        Command::Render(args) => cmd::render::run(args),
     };
     match result {
         Ok(code) => code,
