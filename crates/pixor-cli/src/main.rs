@@ -5,6 +5,11 @@ mod cmd;
 
 use clap::{Parser, Subcommand};
 
+// Each frame allocates activations of tens of MB; glibc returns them to the kernel and
+// maps them anew every time (about 18,000 page faults per tensor), mimalloc keeps them.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(name = "pixor", version, about = "PIXOR BEV LiDAR detector toolchain: export, inspect, detect")]
 struct Cli {
@@ -26,6 +31,10 @@ enum Command {
     Verify(cmd::verify::VerifyArgs),
     /// Draw a sweep's bird's-eye view with detections and ground truth as a PNG.
     Render(cmd::render::RenderArgs),
+    /// Simulate KITTI-format LiDAR scenes (HDL-64E sweeps, labels, calib) from a seed.
+    Simulate(cmd::simulate::SimulateArgs),
+    /// Time each stage (voxelize, network, decode+NMS) on tract and onnxruntime side by side.
+    Bench(cmd::bench::BenchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +46,8 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => cmd::eval::run(args),
         Command::Verify(args) => cmd::verify::run(args),
         Command::Render(args) => cmd::render::run(args),
+        Command::Simulate(args) => cmd::simulate::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
     };
     match result {
         Ok(code) => code,

@@ -7,6 +7,7 @@ use tract_onnx::pb;
 use tract_onnx::prelude::Tensor;
 
 use crate::network::{Network, NetworkOutput};
+use crate::sparse_stem::SparseStem;
 use crate::RuntimeError;
 
 /// The runtime a [`crate::Detector`] runs its network on.
@@ -31,7 +32,9 @@ impl Backend {
 
 /// A loaded network on one of the backends.
 pub(crate) enum Runner {
-    Tract(Network),
+    /// tract, with the first convolutions computed sparsely ahead of it when the graph
+    /// allows ([`SparseStem`]); the stem's output tensor is reused frame after frame.
+    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>> },
     #[cfg(feature = "ort")]
     Onnxruntime(crate::onnxruntime::OrtNetwork),
 }
@@ -42,10 +45,16 @@ impl Runner {
         model: (&pb::ModelProto, &[u8]),
         config: &DetectorConfig,
         threads: usize,
+        plain_graph: bool,
         path: &Path,
     ) -> Result<Self, RuntimeError> {
         match backend {
-            Backend::Tract => Ok(Runner::Tract(Network::new(crate::model::tract_plan(model.0, config, path)?, threads))),
+            Backend::Tract => {
+                let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
+                let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
+                let network = Network::new(crate::model::tract_plan(model.0, config, path, start)?, threads);
+                Ok(Runner::Tract { network, stem: stem.map(|s| Box::new((s, None))) })
+            }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {
                 let library = crate::onnxruntime::library_path(library.as_deref())?;
@@ -63,12 +72,38 @@ impl Runner {
         }
     }
 
-    /// Runs on `input`, handing it back for reuse.
-    pub(crate) fn run(&mut self, input: Tensor) -> Result<(Tensor, NetworkOutput), RuntimeError> {
+    /// How many of the graph's first layers run sparsely outside it (0: none).
+    pub(crate) fn sparse_stem_layers(&self) -> usize {
         match self {
-            Runner::Tract(network) => network.run(input),
+            Runner::Tract { stem: Some(stem), .. } => stem.0.layers(),
+            _ => 0,
+        }
+    }
+
+    /// Runs on `input`, handing it back for reuse. `cells` are the cells the voxelizer
+    /// wrote, the only ones of `input` that can be non-zero.
+    pub(crate) fn run(&mut self, input: Tensor, cells: impl Iterator<Item = u32>) -> Result<(Tensor, NetworkOutput), RuntimeError> {
+        match self {
+            Runner::Tract { network, stem: None } => network.run(input),
+            Runner::Tract { network, stem: Some(stem) } => {
+                let (stem, buffer) = &mut **stem;
+                let fresh = buffer.is_none();
+                let mut out = match buffer.take() {
+                    Some(t) => t,
+                    None => Tensor::zero::<f32>(&stem.output_shape()).map_err(|e| RuntimeError::Network(format!("stem output: {e:#}")))?,
+                };
+                {
+                    let mut view = out.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                    let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                    stem.run(crate::network::plain_f32(&input), cells, slice, fresh);
+                }
+                let (out, output) = network.run(out)?;
+                *buffer = Some(out);
+                Ok((input, output))
+            }
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(network) => {
+                drop(cells);
                 let output = network.run(crate::network::plain_f32(&input))?;
                 Ok((input, output))
             }

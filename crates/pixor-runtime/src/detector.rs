@@ -62,6 +62,9 @@ pub struct DetectorOptions {
     pub backend: Backend,
     pub score_threshold: Option<f32>,
     pub nms_iou: Option<f32>,
+    /// Run the graph exactly as exported: no stage derived from it (the sparse first
+    /// convolution) replaces any of its nodes.
+    pub plain_graph: bool,
 }
 
 pub struct Detector {
@@ -93,7 +96,7 @@ impl Detector {
                 return Err(RuntimeError::Options(format!("the {name} {v} is not in [0, 1]")));
             }
         }
-        let network = Runner::new(&options.backend, (&proto, bytes), &config, options.threads.max(1), path)?;
+        let network = Runner::new(&options.backend, (&proto, bytes), &config, options.threads.max(1), options.plain_graph, path)?;
         let decoder = Decoder::new(&config);
         let nms_iou = nms_iou as f64;
         Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })
@@ -101,6 +104,12 @@ impl Detector {
 
     pub fn config(&self) -> &DetectorConfig {
         &self.config
+    }
+
+    /// How many of the graph's first convolutions run sparsely outside it (tract only,
+    /// when the graph starts with the pattern and `plain_graph` is off; 0 otherwise).
+    pub fn sparse_stem_layers(&self) -> usize {
+        self.network.sparse_stem_layers()
     }
 
     /// The score threshold and NMS IoU threshold in effect (the model's, or the overrides).
@@ -142,7 +151,7 @@ impl Detector {
             self.voxelizer.voxelize(points, slice)?
         };
         let t1 = Instant::now();
-        let (bev, maps) = self.network.run(bev)?;
+        let (bev, maps) = self.network.run(bev, self.voxelizer.last_point_cells())?;
         self.bev = Some(bev);
         let t2 = Instant::now();
         self.decoder.decode(maps.cls(), maps.reg(), self.score_threshold, &mut self.candidates);

@@ -16,11 +16,13 @@
 
 pub mod backend;
 pub mod decode;
+pub mod encode;
 pub mod detector;
 pub mod model;
 pub mod network;
 #[cfg(feature = "ort")]
 pub mod onnxruntime;
+pub mod sparse_stem;
 pub mod voxelize;
 
 pub use backend::Backend;

@@ -76,7 +76,7 @@ pub fn load(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
 
 pub fn load_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     let (config, proto) = check_bytes(bytes, path)?;
-    let plan = tract_plan(&proto, &config, path)?;
+    let plan = tract_plan(&proto, &config, path, None)?;
     Ok((config, plan))
 }
 
@@ -104,10 +104,19 @@ pub fn check_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, pb::Mod
     Ok((config, proto))
 }
 
-pub(crate) fn tract_plan(proto: &pb::ModelProto, config: &DetectorConfig, path: &Path) -> Result<Plan, RuntimeError> {
+/// tract's plan of the graph, starting at the tensor `start` (with its shape) instead of
+/// the graph input when given: the nodes before it are then left out.
+pub(crate) fn tract_plan(proto: &pb::ModelProto, config: &DetectorConfig, path: &Path, start: Option<(&str, [usize; 4])>) -> Result<Plan, RuntimeError> {
     (|| -> TractResult<Plan> {
         let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
-        model.set_input_fact(0, f32::fact(config.input_shape).into())?;
+        let shape = match start {
+            Some((name, shape)) => {
+                model = model.with_input_names([name])?;
+                shape
+            }
+            None => config.input_shape,
+        };
+        model.set_input_fact(0, f32::fact(shape).into())?;
         model.into_optimized()?.into_runnable()
     })()
     .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))

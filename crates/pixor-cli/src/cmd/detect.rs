@@ -52,6 +52,9 @@ pub struct DetectArgs {
     backend: BackendName,
     #[command(flatten)]
     ort: OrtArgs,
+    /// Run the exported graph as it is, without the sparse first convolution.
+    #[arg(long)]
+    plain_graph: bool,
     /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
     #[arg(long)]
     dump: Option<PathBuf>,
@@ -202,6 +205,7 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         score_threshold: args.score_threshold,
         nms_iou: args.nms_iou,
         backend: args.ort.select(args.backend)?,
+        plain_graph: args.plain_graph,
     };
     let detector = Detector::load(&args.model, &options)?;
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {

@@ -172,6 +172,12 @@ impl Voxelizer {
         })
     }
 
+    /// The BEV cells (`iy * W + ix`) the last call wrote a point into, row by row, a
+    /// cell once per point: every cell of the tensor that can be non-zero is among them.
+    pub fn last_point_cells(&self) -> impl Iterator<Item = u32> + '_ {
+        self.previous.rows(0..self.grid.rows).iter().map(|entry| entry.cell)
+    }
+
     /// Clears `previous`'s cells and writes `current`'s; returns the occupied column count.
     fn write(&mut self, bev: &mut [f32]) -> usize {
         let Voxelizer { grid, current, previous, sums, counts, .. } = self;

@@ -40,6 +40,9 @@ pub struct VerifyArgs {
     /// Override the model's NMS IoU threshold (both pipelines).
     #[arg(long)]
     nms_iou: Option<f32>,
+    /// Check tract on the exported graph as it is, without the sparse first convolution.
+    #[arg(long)]
+    plain_graph: bool,
     /// Threads for each runtime.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: u16,
@@ -178,6 +181,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         score_threshold: args.score_threshold,
         nms_iou: args.nms_iou,
         backend,
+        plain_graph: args.plain_graph,
     };
     let tract = Detector::load(&args.model, &options(Backend::Tract))?;
     let ort = Detector::load(&args.model, &options(args.ort.backend()?))?;
@@ -185,10 +189,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let voxel_reference = format!("tools/voxelize_reference.py on {}", reference.python().display());
     let mut pipelines = Pipelines { tract, ort, reference, fault: args.inject_fault };
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
+    let ours = match pipelines.tract.sparse_stem_layers() {
+        0 => "tract (the graph as exported)".to_string(),
+        n => format!("tract (first {n} convolution(s) sparse)"),
+    };
     let ok = frames.iter().all(|f| f.failed_stages.is_empty());
     let report = VerifyReport {
         model: args.model.display().to_string(),
-        ours: "tract",
+        ours,
         reference_runtime: "onnxruntime",
         voxel_reference,
         tolerances: Tolerances::default(),

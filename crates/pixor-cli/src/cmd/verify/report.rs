@@ -73,7 +73,7 @@ impl Default for Tolerances {
 #[derive(Debug, Serialize)]
 pub struct VerifyReport {
     pub model: String,
-    pub ours: &'static str,
+    pub ours: String,
     pub reference_runtime: &'static str,
     pub voxel_reference: String,
     pub tolerances: Tolerances,

@@ -1,0 +1,225 @@
+//! Voxelizer: the Rust `Voxelizer` (reused buffer) against numpy and against zeroing the tensor.
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use pixor_runtime::voxelize::{VoxelStats, Voxelizer};
+
+use crate::frames::{frame_paths, model_config, read_frames};
+use crate::reference::{self, ReferenceItem, ReferenceVoxelStats};
+use crate::stats::{fmt_ms, ratio, verdict, Summary};
+
+#[derive(clap::Args)]
+pub struct VoxelizeArgs {
+    /// Exported model whose grid and channel layout to voxelize into (e.g. the paper profile's).
+    #[arg(long)]
+    model: PathBuf,
+    /// Velodyne `.bin` files; default: every sweep in the shared KITTI velodyne/ folder.
+    frames: Vec<PathBuf>,
+    /// Timed passes of the Rust voxelizer (and of zeroing) over the frames.
+    #[arg(long, default_value_t = 20)]
+    runs: usize,
+    /// Timed calls of the numpy reference per frame, each in its own interpreter after one
+    /// untimed call, alternating with blocks of the Rust passes.
+    #[arg(long, default_value_t = 3)]
+    reference_runs: usize,
+    /// Untimed passes of the Rust side first.
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// Threads of the Rust voxelizer (rayon); default: one per core. numpy uses one.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Python interpreter with numpy; default: the workspace .venv.
+    #[arg(long)]
+    python: Option<PathBuf>,
+}
+
+struct FrameTimes {
+    rust: Vec<Duration>,
+    zero: Vec<Duration>,
+    stats: VoxelStats,
+}
+
+pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
+    if args.runs == 0 || args.reference_runs == 0 {
+        bail!("--runs and --reference-runs must be at least 1");
+    }
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("setting the voxelizer's thread count")?;
+    }
+    let config = model_config(&args.model)?;
+    let frames = read_frames(&frame_paths(&args.frames)?)?;
+    let mut voxelizer = Voxelizer::new(&config)?;
+    let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+    let mut times: Vec<FrameTimes> = frames
+        .iter()
+        .map(|_| FrameTimes {
+            rust: Vec::new(),
+            zero: Vec::new(),
+            stats: VoxelStats::default(),
+        })
+        .collect();
+    let config_file = tempfile::NamedTempFile::new().context("creating a temporary config file")?;
+    std::fs::write(config_file.path(), config.to_json())
+        .with_context(|| config_file.path().display().to_string())?;
+    let mut py_args: Vec<OsString> = vec![
+        "--config".into(),
+        config_file.path().into(),
+        "--warmup".into(),
+        "1".into(),
+        "--repeats".into(),
+        "1".into(),
+    ];
+    py_args.extend(frames.iter().map(|f| f.path.clone().into_os_string()));
+    let python = reference::python(args.python.as_deref())?;
+    let mut numpy: Vec<ReferenceItem> = Vec::new();
+    let mut scratch = vec![1.0f32; voxelizer.tensor_len()];
+    // Blocks of Rust passes alternate with numpy calls, so that a change of load on the
+    // machine during the run reaches both sides.
+    for block in 0..args.reference_runs {
+        let passes =
+            args.runs * (block + 1) / args.reference_runs - args.runs * block / args.reference_runs;
+        let warmup = if block == 0 { args.warmup } else { 0 };
+        // Frames in turn, as a Detector sees them: each call clears the previous frame's cells.
+        for pass in 0..warmup + passes {
+            for (frame, t) in frames.iter().zip(&mut times) {
+                let start = Instant::now();
+                t.stats = voxelizer
+                    .voxelize(&frame.points, &mut bev)
+                    .with_context(|| frame.path.display().to_string())?;
+                let rust = start.elapsed();
+                std::hint::black_box(&bev);
+                if pass >= warmup {
+                    t.rust.push(rust);
+                }
+            }
+        }
+        // Zeroing a buffer of the same size: the floor of a voxelizer that starts from a clean tensor.
+        for pass in 0..warmup + passes {
+            for t in &mut times {
+                let start = Instant::now();
+                scratch.fill(0.0);
+                std::hint::black_box(&mut scratch);
+                if pass >= warmup {
+                    t.zero.push(start.elapsed());
+                }
+            }
+        }
+        let answer = reference::run(&python, "voxelize", &py_args)?;
+        if answer.len() != frames.len() {
+            bail!(
+                "the numpy reference timed {} frames, not {}",
+                answer.len(),
+                frames.len()
+            );
+        }
+        if numpy.is_empty() {
+            numpy = answer;
+        } else {
+            for (all, one) in numpy.iter_mut().zip(answer) {
+                all.seconds.extend(one.seconds);
+            }
+        }
+    }
+    drop(scratch);
+
+    let shape = voxelizer.shape();
+    println!(
+        "voxelizer: {} grid {}×{}×{} ({:.1} M floats), {} frame(s); Rust {} thread(s), reused buffer, {} passes; numpy 1 thread, {} calls a frame, alternating with the Rust passes",
+        args.model.display(),
+        shape[1],
+        shape[2],
+        shape[3],
+        voxelizer.tensor_len() as f64 / 1e6,
+        frames.len(),
+        rayon::current_num_threads(),
+        args.runs,
+        args.reference_runs,
+    );
+    println!("medians in ms [p10–p90]");
+    println!(
+        "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
+        "frame", "points", "numpy", "rust", "zero tensor", "numpy/rust", "zero/rust"
+    );
+    let (mut all_numpy, mut all_rust, mut all_zero) = (Vec::new(), Vec::new(), Vec::new());
+    for ((frame, t), reference) in frames.iter().zip(&times).zip(&numpy) {
+        if reference.name != frame.name {
+            bail!(
+                "the numpy reference answered for frame {} where {} was expected",
+                reference.name,
+                frame.name
+            );
+        }
+        check_stats(&frame.name, &t.stats, reference.stats.as_ref())?;
+        let n = Summary::of_ms(&reference.ms()).context("no numpy timings")?;
+        let r = Summary::of_durations(&t.rust).context("no Rust timings")?;
+        let z = Summary::of_durations(&t.zero).context("no zeroing timings")?;
+        println!(
+            "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
+            frame.name,
+            frame.points.len(),
+            n.cell(),
+            r.cell(),
+            z.cell(),
+            ratio(n.median_ms, r.median_ms),
+            ratio(z.median_ms, r.median_ms)
+        );
+        all_numpy.extend(reference.ms());
+        all_rust.extend(t.rust.iter().copied());
+        all_zero.extend(t.zero.iter().copied());
+    }
+    let n = Summary::of_ms(&all_numpy).context("no numpy timings")?;
+    let r = Summary::of_durations(&all_rust).context("no Rust timings")?;
+    let z = Summary::of_durations(&all_zero).context("no zeroing timings")?;
+    println!(
+        "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
+        "all",
+        "",
+        n.cell(),
+        r.cell(),
+        z.cell(),
+        ratio(n.median_ms, r.median_ms),
+        ratio(z.median_ms, r.median_ms)
+    );
+    println!("voxel statistics equal to the numpy reference's on every frame");
+    let speedup = n.median_ms / r.median_ms;
+    println!(
+        "goal ≥100× numpy: {} ({speedup:.0}×)",
+        verdict(speedup >= 100.0)
+    );
+    println!(
+        "goal faster than zeroing the tensor: {} (rust {} ms, zeroing {} ms)",
+        verdict(r.median_ms < z.median_ms),
+        fmt_ms(r.median_ms),
+        fmt_ms(z.median_ms)
+    );
+    Ok(())
+}
+
+/// Both sides voxelized the same points the same way, as far as their statistics say
+/// (the bit-for-bit tensor comparison is the verify command's and the tests' job).
+fn check_stats(
+    frame: &str,
+    rust: &VoxelStats,
+    reference: Option<&ReferenceVoxelStats>,
+) -> anyhow::Result<()> {
+    let Some(reference) = reference else {
+        bail!("frame {frame}: the numpy reference reported no statistics")
+    };
+    let ours = ReferenceVoxelStats {
+        points: rust.points,
+        non_finite: rust.non_finite,
+        outside_grid: rust.outside_grid,
+        outside_height: rust.outside_height,
+        occupied_columns: rust.occupied_columns,
+    };
+    if &ours != reference {
+        bail!("frame {frame}: Rust voxel statistics {ours:?} differ from numpy's {reference:?}");
+    }
+    Ok(())
+}

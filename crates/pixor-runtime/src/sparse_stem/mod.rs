@@ -1,0 +1,208 @@
+//! The network's first convolutions computed from the occupied BEV cells alone.
+//!
+//! A PIXOR input is about 98% empty, and its first two layers are dense 3×3
+//! convolutions at full resolution (11 G multiply-accumulates at the paper's size, a
+//! quarter of the network). When the exported graph starts with one or two
+//! `Conv 3×3 (stride 1, pad 1) → [BatchNormalization] → Relu` units, [`SparseStem`]
+//! takes them out of tract's plan: far from any point, layer k's output is a per-channel
+//! constant (its background), so only cells within distance k of an occupied cell, and
+//! the border where zero padding meets the background, are computed, from the occupied
+//! cells' non-zero channels. Both output buffers persist across frames and only the
+//! cells the previous frame changed are put back. tract then starts at the last
+//! ReLU's output.
+//!
+//! The exported ONNX is untouched: this is derived from it at load time, and `pixor
+//! verify` checks the result against onnxruntime running the whole graph.
+
+mod activity;
+mod pattern;
+
+use pixor_config::DetectorConfig;
+use rayon::prelude::*;
+use tract_onnx::pb;
+
+use activity::Activity;
+use pattern::StemLayer;
+
+#[derive(Debug, Clone)]
+pub struct SparseStem {
+    layers: Vec<StemLayer>,
+    rows: usize,
+    columns: usize,
+    /// Per layer, its output where its input is its own background (the first layer's
+    /// input background is zero).
+    background: Vec<Vec<f32>>,
+    /// The first layer's output, channels last, when a second layer reads it.
+    hidden: Vec<f32>,
+    /// Per cell, 1 + the index of its occupied column this frame, or 0.
+    slots: Vec<u32>,
+    /// This frame's occupied columns: (cell, range of `values`).
+    occupied: Vec<(u32, u32, u32)>,
+    /// The non-zero (channel, value)s of the occupied columns.
+    values: Vec<(u32, f32)>,
+    activity: Activity,
+    /// What the last frame computed, per layer: the cells to put back.
+    previous: Vec<Vec<u32>>,
+    scratch: Vec<f32>,
+}
+
+fn relu_in_place(v: &mut [f32]) {
+    for x in v {
+        *x = x.max(0.0);
+    }
+}
+
+impl SparseStem {
+    /// The stem of `proto`, or `None` when the graph does not start with the pattern
+    /// (the dense graph then runs as it is).
+    pub fn from_model(proto: &pb::ModelProto, config: &DetectorConfig) -> Option<Self> {
+        let [_, channels, rows, columns] = config.input_shape;
+        let layers = pattern::find(proto, channels)?;
+        let mut background: Vec<Vec<f32>> = Vec::new();
+        for layer in &layers {
+            let mut acc = layer.bias.clone();
+            if let Some(input) = background.last() {
+                for tap in 0..9 {
+                    layer.accumulate(tap, input.iter().copied().enumerate(), &mut acc);
+                }
+            }
+            relu_in_place(&mut acc);
+            background.push(acc);
+        }
+        let hidden = if layers.len() == 2 { background[0].repeat(rows * columns) } else { Vec::new() };
+        Some(SparseStem {
+            activity: Activity::new(rows, columns, layers.len()),
+            previous: vec![Vec::new(); layers.len()],
+            layers,
+            rows,
+            columns,
+            background,
+            hidden,
+            slots: vec![0; rows * columns],
+            occupied: Vec::new(),
+            values: Vec::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The tensor tract's plan starts at instead of the graph input.
+    pub fn output_name(&self) -> &str {
+        &self.layers[self.layers.len() - 1].output
+    }
+
+    /// The shape of that tensor.
+    pub fn output_shape(&self) -> [usize; 4] {
+        [1, self.layers[self.layers.len() - 1].out_channels, self.rows, self.columns]
+    }
+
+    /// How many graph layers this replaces.
+    pub fn layers(&self) -> usize {
+        self.layers.len()
+    }
+
+    /// Writes the stem's output for `bev` (NCHW) into `out` (NCHW, [`Self::output_shape`]),
+    /// reading only the `cells` that can be non-zero (duplicates allowed). `out` must be
+    /// the buffer the previous call wrote, or `fresh`.
+    pub fn run(&mut self, bev: &[f32], cells: impl Iterator<Item = u32>, out: &mut [f32], fresh: bool) {
+        let plane = self.rows * self.columns;
+        let last = self.layers.len() - 1;
+        self.gather(bev, cells, plane);
+        if fresh {
+            for (o, p) in out.chunks_mut(plane).enumerate() {
+                p.fill(self.background[last][o]);
+            }
+        } else {
+            for &cell in &self.previous[last] {
+                for (o, &b) in self.background[last].iter().enumerate() {
+                    out[o * plane + cell as usize] = b;
+                }
+            }
+        }
+        if last == 1 {
+            let c = self.layers[0].out_channels;
+            for &cell in &self.previous[0] {
+                self.hidden[cell as usize * c..(cell as usize + 1) * c].copy_from_slice(&self.background[0]);
+            }
+        }
+        let occupied: Vec<u32> = self.occupied.iter().map(|o| o.0).collect();
+        self.activity.compute(&occupied);
+        for k in 0..=last {
+            self.compute_layer(k);
+            let (active, width) = (&self.activity.active[k], self.layers[k].out_channels);
+            if k < last {
+                for (i, &cell) in active.iter().enumerate() {
+                    self.hidden[cell as usize * width..(cell as usize + 1) * width].copy_from_slice(&self.scratch[i * width..(i + 1) * width]);
+                }
+            } else {
+                for (i, &cell) in active.iter().enumerate() {
+                    for o in 0..width {
+                        out[o * plane + cell as usize] = self.scratch[i * width + o];
+                    }
+                }
+            }
+        }
+        for (previous, active) in self.previous.iter_mut().zip(&self.activity.active) {
+            previous.clone_from(active);
+        }
+        for &(cell, _, _) in &self.occupied {
+            self.slots[cell as usize] = 0;
+        }
+    }
+
+    /// The occupied columns and their non-zero channels.
+    fn gather(&mut self, bev: &[f32], cells: impl Iterator<Item = u32>, plane: usize) {
+        self.occupied.clear();
+        self.values.clear();
+        let channels = self.layers[0].in_channels;
+        for cell in cells {
+            if self.slots[cell as usize] != 0 {
+                continue;
+            }
+            let start = self.values.len() as u32;
+            self.values.extend((0..channels).map(|c| (c as u32, bev[c * plane + cell as usize])).filter(|&(_, v)| v != 0.0));
+            self.occupied.push((cell, start, self.values.len() as u32));
+            self.slots[cell as usize] = self.occupied.len() as u32;
+        }
+    }
+
+    /// Layer `k` at its active cells, into `scratch` (one row of outputs per cell).
+    fn compute_layer(&mut self, k: usize) {
+        let layer = &self.layers[k];
+        let active = &self.activity.active[k];
+        let width = layer.out_channels;
+        self.scratch.clear();
+        self.scratch.resize(active.len() * width, 0.0);
+        let (rows, columns) = (self.rows as isize, self.columns as isize);
+        let (slots, occupied, values, hidden) = (&self.slots, &self.occupied, &self.values, &self.hidden);
+        let hidden_width = if k > 0 { self.layers[k - 1].out_channels } else { 0 };
+        self.scratch.par_chunks_mut(width).zip(active.par_iter()).for_each(|(acc, &cell)| {
+            acc.copy_from_slice(&layer.bias);
+            let (y, x) = ((cell as usize / self.columns) as isize, (cell as usize % self.columns) as isize);
+            for ky in 0..3isize {
+                let ny = y + ky - 1;
+                if !(0..rows).contains(&ny) {
+                    continue;
+                }
+                for kx in 0..3isize {
+                    let nx = x + kx - 1;
+                    if !(0..columns).contains(&nx) {
+                        continue;
+                    }
+                    let (n, tap) = ((ny * columns + nx) as usize, (ky * 3 + kx) as usize);
+                    if k == 0 {
+                        let slot = slots[n];
+                        if slot != 0 {
+                            let (_, start, end) = occupied[slot as usize - 1];
+                            let column = values[start as usize..end as usize].iter().map(|&(c, v)| (c as usize, v));
+                            layer.accumulate(tap, column, acc);
+                        }
+                    } else {
+                        let input = &hidden[n * hidden_width..(n + 1) * hidden_width];
+                        layer.accumulate(tap, input.iter().copied().enumerate(), acc);
+                    }
+                }
+            }
+            relu_in_place(acc);
+        });
+    }
+}
