@@ -53,7 +53,17 @@ impl Runner {
                 let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
                 let network = Network::new(crate::model::tract_plan(model.0, config, path, start)?, threads);
-                Ok(Runner::Tract { network, stem: stem.map(|s| Box::new((s, None))) })
+                let stem = match stem {
+                    Some(mut stem) => {
+                        stem.allocate().map_err(|e| RuntimeError::Model {
+                            path: path.display().to_string(),
+                            reason: format!("cannot allocate the sparse first convolution's buffers for {:?}: {e}", stem.output_shape()),
+                        })?;
+                        Some(Box::new((stem, None)))
+                    }
+                    None => None,
+                };
+                Ok(Runner::Tract { network, stem })
             }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {

@@ -88,7 +88,6 @@ impl Detector {
     /// As [`Self::load`], from the model's bytes; `path` names it in errors.
     pub fn from_bytes(bytes: &[u8], path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
         let (config, proto) = crate::model::check_bytes(bytes, path)?;
-        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model { path: path.display().to_string(), reason: e.to_string() })?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
         for (name, v) in [("score threshold", score_threshold), ("NMS IoU threshold", nms_iou)] {
@@ -96,7 +95,17 @@ impl Detector {
                 return Err(RuntimeError::Options(format!("the {name} {v} is not in [0, 1]")));
             }
         }
+        // The input tensor must fit in memory, or tract's optimizer itself may fail an
+        // allocation for a grid-sized constant, which it does by panicking: probe first.
+        let input_floats: usize = config.input_shape.iter().product();
+        Vec::<f32>::new().try_reserve_exact(input_floats).map_err(|e| RuntimeError::Model {
+            path: path.display().to_string(),
+            reason: format!("cannot allocate the {:?} input tensor ({} MiB): {e}", config.input_shape, input_floats / (1 << 18)),
+        })?;
+        // The network next: a graph that cannot take the configured input is refused
+        // before the voxelizer allocates its per-cell scratch for that grid.
         let network = Runner::new(&options.backend, (&proto, bytes), &config, options.threads.max(1), options.plain_graph, path)?;
+        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model { path: path.display().to_string(), reason: e.to_string() })?;
         let decoder = Decoder::new(&config);
         let nms_iou = nms_iou as f64;
         Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })

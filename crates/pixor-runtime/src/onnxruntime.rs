@@ -5,7 +5,9 @@
 //! caller or by `ORT_DYLIB_PATH`, never searched for, so which binary ran is never a guess.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
+use ort::environment::Environment;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::session::Session;
 use ort::value::TensorRef;
@@ -33,6 +35,32 @@ fn ort_error(what: &str, e: impl std::fmt::Display) -> RuntimeError {
     RuntimeError::Network(format!("onnxruntime: {what}: {e}"))
 }
 
+/// The process's one onnxruntime environment and the library it came from: `ort` allows
+/// a single environment per process, ever (a dropped one cannot be rebuilt), so every
+/// session shares this one. A failed load stores nothing, so a later call may retry.
+static ENVIRONMENT: Mutex<Option<(PathBuf, Environment)>> = Mutex::new(None);
+
+/// The shared environment, loading `library` on first use; a different library later
+/// in the same process is refused, since the first stays loaded.
+fn environment(library: &Path) -> Result<Environment, RuntimeError> {
+    let mut slot = ENVIRONMENT.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((loaded, environment)) = slot.as_ref() {
+        let same = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        if same(loaded) != same(library) {
+            return Err(RuntimeError::Options(format!(
+                "{}: onnxruntime is already loaded from {} in this process, and only one library can be",
+                library.display(),
+                loaded.display()
+            )));
+        }
+        return Ok(environment.clone());
+    }
+    let builder = ort::init_from(library).map_err(|e| RuntimeError::Options(format!("{}: {e}", library.display())))?;
+    let environment = builder.with_name("pixor").build().map_err(|e| ort_error("creating the environment", e))?;
+    *slot = Some((library.to_path_buf(), environment.clone()));
+    Ok(environment)
+}
+
 /// An onnxruntime session of one model, with its input shape.
 pub struct OrtNetwork {
     session: Session,
@@ -41,13 +69,13 @@ pub struct OrtNetwork {
 
 impl OrtNetwork {
     /// Loads `library` (once per process: onnxruntime's API is a process-wide singleton,
-    /// so a second, different path is refused) and builds a session of `model_bytes`.
+    /// so a second, different path is refused) and builds a session of `model_bytes`;
+    /// any number of sessions may exist side by side.
     pub fn new(model_bytes: &[u8], input_shape: &[usize], threads: usize, library: &Path) -> Result<Self, RuntimeError> {
         if !library.is_file() {
             return Err(RuntimeError::Options(format!("{}: no such onnxruntime library", library.display())));
         }
-        let builder = ort::init_from(library).map_err(|e| RuntimeError::Options(format!("{}: {e}", library.display())))?;
-        let environment = builder.with_name("pixor").build().map_err(|e| ort_error("creating the environment", e))?;
+        let environment = environment(library)?;
         let session = Session::builder(&environment)
             .and_then(|b| b.with_optimization_level(GraphOptimizationLevel::All).map_err(Into::into))
             .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))

@@ -16,16 +16,22 @@ pub(super) struct Activity {
 }
 
 impl Activity {
+    /// An activity map for the grid; its buffers come with [`Self::allocate`].
     pub fn new(rows: usize, columns: usize, layers: usize) -> Self {
-        let mut border: Vec<u32> = (0..rows * columns)
-            .filter(|&i| {
-                let (y, x) = (i / columns, i % columns);
-                y == 0 || x == 0 || y + 1 == rows || x + 1 == columns
-            })
-            .map(|i| i as u32)
-            .collect();
-        border.sort_unstable();
-        Activity { rows, columns, distance: vec![FAR; rows * columns], touched: Vec::new(), border, active: vec![Vec::new(); layers] }
+        Activity { rows, columns, distance: Vec::new(), touched: Vec::new(), border: Vec::new(), active: vec![Vec::new(); layers] }
+    }
+
+    /// The per-cell distance map (1 B a cell) and the border's cells, in memory order.
+    pub fn allocate(&mut self) -> Result<(), std::collections::TryReserveError> {
+        let (rows, columns) = (self.rows, self.columns);
+        self.distance.try_reserve_exact(rows * columns)?;
+        self.distance.resize(rows * columns, FAR);
+        let top_and_bottom = (0..columns).chain(if rows > 1 { (rows - 1) * columns..rows * columns } else { 0..0 });
+        let sides = (1..rows.saturating_sub(1)).flat_map(|y| [y * columns, y * columns + columns - 1]);
+        self.border = top_and_bottom.chain(sides).map(|i| i as u32).collect();
+        self.border.sort_unstable();
+        self.border.dedup();
+        Ok(())
     }
 
     /// Layer k's output differs from its background only within distance k of an
@@ -75,6 +81,7 @@ mod tests {
     #[test]
     fn one_occupied_cell_activates_its_neighbourhoods_and_the_border() {
         let mut a = Activity::new(10, 12, 2);
+        a.allocate().unwrap();
         a.compute(&[5 * 12 + 6]);
         assert_eq!(a.active[0].len(), 9);
         let ring = 2 * 12 + 2 * 8;

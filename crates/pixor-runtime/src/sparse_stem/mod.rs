@@ -69,7 +69,6 @@ impl SparseStem {
             relu_in_place(&mut acc);
             background.push(acc);
         }
-        let hidden = if layers.len() == 2 { background[0].repeat(rows * columns) } else { Vec::new() };
         Some(SparseStem {
             activity: Activity::new(rows, columns, layers.len()),
             previous: vec![Vec::new(); layers.len()],
@@ -77,12 +76,29 @@ impl SparseStem {
             rows,
             columns,
             background,
-            hidden,
-            slots: vec![0; rows * columns],
+            hidden: Vec::new(),
+            slots: Vec::new(),
             occupied: Vec::new(),
             values: Vec::new(),
             scratch: Vec::new(),
         })
+    }
+
+    /// Allocates the per-cell buffers (up to 4 B per cell and channel of the first
+    /// layer): separate from [`Self::from_model`] so that a graph tract refuses is
+    /// refused before a large grid's buffers are touched, and fallible so that a grid
+    /// beyond memory is an error, not an abort.
+    pub fn allocate(&mut self) -> Result<(), std::collections::TryReserveError> {
+        let cells = self.rows * self.columns;
+        let hidden_len = if self.layers.len() == 2 { self.background[0].len().saturating_mul(cells) } else { 0 };
+        self.hidden.try_reserve_exact(hidden_len)?;
+        self.slots.try_reserve_exact(cells)?;
+        self.activity.allocate()?;
+        for _ in 0..cells.min(hidden_len) {
+            self.hidden.extend_from_slice(&self.background[0]);
+        }
+        self.slots.resize(cells, 0);
+        Ok(())
     }
 
     /// The tensor tract's plan starts at instead of the graph input.
