@@ -10,6 +10,12 @@ use pixor_kitti::{Calib, CarPrior, LidarBox};
 use super::backend_args::{BackendName, OrtArgs};
 use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
 
+mod inputs;
+mod interrupt;
+mod summary;
+
+pub use inputs::{check_unique_frames, expand_inputs, frame_name};
+
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
     /// `<frame>.json`: a list of {x, y, yaw, w, l, score} in the LiDAR frame.
@@ -61,57 +67,17 @@ pub struct DetectArgs {
     /// Print the per-stage timing table (median over frames).
     #[arg(long)]
     timings: bool,
-    /// Skip frames whose output file already exists.
+    /// Skip frames whose output file already exists: a rerun finishes a batch that failed or
+    /// was interrupted (Ctrl-C stops after the current frame, exit code 130).
     #[arg(long)]
     skip_existing: bool,
-}
-
-/// `.bin` files named by the inputs, folders expanded (sorted), in the given order.
-pub fn expand_inputs(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
-    let mut files = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
-                .with_context(|| input.display().to_string())?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|e| e == "bin"))
-                .collect();
-            found.sort();
-            if found.is_empty() {
-                bail!("{}: no .bin files in this folder", input.display());
-            }
-            files.extend(found);
-        } else {
-            files.push(input.clone());
-        }
-    }
-    Ok(files)
-}
-
-pub fn frame_name(path: &Path) -> String {
-    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
-}
-
-/// Refuses inputs whose outputs would collide: one file per frame name.
-pub fn check_unique_frames(files: &[PathBuf]) -> anyhow::Result<()> {
-    let mut stems: Vec<(String, &PathBuf)> = files.iter().map(|f| (frame_name(f), f)).collect();
-    stems.sort();
-    if let Some(w) = stems.windows(2).find(|w| w[0].0 == w[1].0) {
-        bail!(
-            "{} and {} are both frame {}: run them separately (e.g. velodyne/ and velodyne_reduced/)",
-            w[0].1.display(),
-            w[1].1.display(),
-            w[0].0
-        );
-    }
-    Ok(())
 }
 
 fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> anyhow::Result<()> {
     let view = ndarray::ArrayViewD::from_shape(ndarray::IxDyn(shape), data).with_context(|| format!("{}: tensor shape {shape:?}", path.display()))?;
     let mut bytes = Vec::new();
     ndarray_npy::WriteNpyExt::write_npy(&view, &mut bytes).with_context(|| path.display().to_string())?;
-    Ok(pixor_builder::write_atomically(path, &bytes)?)
+    Ok(interrupt::write_file(path, &bytes)?)
 }
 
 pub fn to_json(detections: &[Detection]) -> String {
@@ -175,7 +141,7 @@ impl Batch<'_> {
             }
             (Format::Kitti, None) => bail!("--format kitti needs --calib-dir"),
         };
-        pixor_builder::write_atomically(&out, text.as_bytes())?;
+        interrupt::write_file(&out, text.as_bytes())?;
         Ok(())
     }
 }
@@ -198,7 +164,15 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
     if args.format == Format::Kitti && args.calib_dir.is_none() {
         bail!("--format kitti needs --calib-dir (KITTI labels are in the camera frame)");
     }
-    let files = expand_inputs(&args.inputs)?;
+    let listing = inputs::list_inputs(&args.inputs);
+    if listing.files.is_empty() {
+        let reasons: Vec<String> = listing.problems.iter().map(summary::one_line).collect();
+        bail!("no frames to detect: {}", reasons.join("; "));
+    }
+    for problem in &listing.problems {
+        eprintln!("pixor: error: {}", summary::one_line(problem));
+    }
+    let files = listing.files;
     check_unique_frames(&files)?;
     let options = DetectorOptions {
         threads: args.threads as usize,
@@ -221,24 +195,23 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut failures = Vec::new();
+    interrupt::install();
+    let mut outcome = summary::Outcome::new(&files, listing.problems);
     for file in &files {
-        if let Err(e) = batch.frame(file) {
-            progress.suspend(|| eprintln!("pixor: error: {e:#}"));
-            failures.push(file.clone());
+        if interrupt::requested() {
+            break;
         }
+        if let Err(e) = batch.frame(file) {
+            let failure = summary::Failure::new(file, &e);
+            progress.suspend(|| eprintln!("pixor: error: {}", failure.reason));
+            outcome.failures.push(failure);
+        }
+        outcome.attempted += 1;
         progress.inc(1);
     }
     progress.finish_and_clear();
     if args.timings && !batch.timings.is_empty() {
         print_timings(&batch.timings);
     }
-    if failures.is_empty() {
-        eprintln!("{} frame(s) → {}", files.len(), args.out.display());
-        Ok(ExitCode::SUCCESS)
-    } else {
-        let names: Vec<String> = failures.iter().map(|f| f.display().to_string()).collect();
-        eprintln!("pixor: {} of {} frame(s) failed: {}", failures.len(), files.len(), names.join(", "));
-        Ok(ExitCode::FAILURE)
-    }
+    Ok(outcome.report(&args.out))
 }
