@@ -222,31 +222,30 @@ fn a_config_claiming_an_absurd_grid_is_refused_naming_the_model() {
 #[test]
 fn a_grid_within_the_config_limits_but_beyond_memory_fails_cleanly() {
     // The largest input `pixor.config` admits: 2 channels × 32768 × 32768 = 2^31 floats
-    // (8 GiB), with the graph's declared shapes to match. Under the 4 GiB address-space
-    // limit its allocations must fail, and a failed allocation must be an error.
+    // (8 GiB), exported as a real graph of that size, so that tract accepts it and only
+    // memory remains to refuse it. Under the 4 GiB address-space limit its allocations
+    // must fail, and a failed allocation must be an error.
     let dir = tempfile::tempdir().unwrap();
     let bin = dir.path().join("empty.bin");
     std::fs::write(&bin, b"").unwrap();
-    let model = dir.path().join("huge-grid.onnx");
-    let side = 32768i64;
-    edited_model(
-        &model,
-        |c| {
-            c["roi"] = serde_json::json!({ "x": [0.0, 3276.8], "y": [0.0, 3276.8], "z": [-2.5, 1.0] });
-            c["resolution"] = serde_json::json!({ "xy": 0.1, "z": 3.5 });
-            c["channels"] = serde_json::json!(["occupancy_z00", "reflectance_mean"]);
-            c["input_shape"] = serde_json::json!([1, 2, side, side]);
-        },
-        Some([[1, 2, side, side], [1, 1, side / 4, side / 4], [1, 6, side / 4, side / 4]]),
+    let golden = std::fs::read_to_string(pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml")).unwrap();
+    let profile = golden
+        .replace(r#"roi = { x = [0.0, 12.8], y = [-6.4, 6.4], z = [-2.5, 1.0] }"#, r#"roi = { x = [0.0, 3276.8], y = [0.0, 3276.8], z = [-2.5, 1.0] }"#)
+        .replace("resolution = { xy = 0.1, z = 0.1 }", "resolution = { xy = 0.1, z = 3.5 }")
+        .replace(r#"out_of_range = "channels""#, r#"out_of_range = "drop""#);
+    assert_ne!(profile, golden, "the golden profile's lines changed: update this test");
+    let (toml, model) = (dir.path().join("huge-grid.toml"), dir.path().join("huge-grid.onnx"));
+    std::fs::write(&toml, profile).unwrap();
+    let export = pixor(
+        dir.path(),
+        &[OsStr::new("export"), "--config".as_ref(), toml.as_os_str(), "--seed".as_ref(), "1".as_ref(), "--out".as_ref(), model.as_os_str()],
     );
+    assert!(export.success, "exporting the 2^31-float profile: {}", export.stderr);
     let run = pixor(dir.path(), &[OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), bin.as_os_str()]);
     run.assert_one_line_error("2^31-float grid", &model, &["allocate"]);
 }
 
 #[test]
-#[ignore = "fails today: Detector::from_bytes builds the Voxelizer, whose `zeroed` scratch touches 12 B \
-            per BEV cell (f64 sums, u32 counts: 3 GiB here, past the 4 GiB guard with the rest), before tract \
-            rejects the graph"]
 fn a_large_grid_on_a_graph_that_cannot_take_it_is_refused_before_allocating_the_grid() {
     // 2 channels × 16384 × 16384 declared, but the golden graph's first conv takes 38.
     let dir = tempfile::tempdir().unwrap();
@@ -341,9 +340,6 @@ fn a_million_prediction_lines_evaluate_in_bounded_memory() {
 const DETECTIONS_PER_FRAME: usize = 1000;
 
 #[test]
-#[ignore = "fails today: pixor-eval keeps dense detection x ground-truth IoU matrices (paper.rs \
-            `prepare`'s `ious`, kitti/mod.rs's `overlaps`), 8 B per pair in each: 16 GB here, so under \
-            the 4 GiB guard it aborts after ~90 s with `memory allocation of 8000000 bytes failed`"]
 fn a_million_ground_truth_lines_with_a_frame_of_detections_evaluate_in_bounded_memory() {
     let dir = tempfile::tempdir().unwrap();
     let [gt, pred] = eval_frame(dir.path(), MILLION, DETECTIONS_PER_FRAME);

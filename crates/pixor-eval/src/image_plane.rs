@@ -1,7 +1,11 @@
 //! Where boxes fall in image 2: the tests that tie BEV detections to what KITTI labels.
 
-use pixor_kitti::{Calib, LidarBox};
+use std::ops::ControlFlow;
 
+use pixor_kitti::{Calib, LidarBox};
+use rstar::{RTree, AABB};
+
+use crate::spatial::COORDINATE_LIMIT;
 use crate::Prediction;
 
 /// Whether the 3D box centre projects into image 2: KITTI labels nothing else.
@@ -34,4 +38,85 @@ pub fn overlap_of_first(a: &[f64; 4], b: &[f64; 4]) -> f64 {
         return 0.0;
     }
     w * h / ((a[2] - a[0]) * (a[3] - a[1]))
+}
+
+/// A frame's DontCare regions (image boxes), indexed so that asking whether a detection
+/// lies in one costs about the regions that could hold it, not all of them.
+///
+/// More than a share `s` of box `a` inside region `r` needs their overlap to exceed `s`
+/// of `a`'s width and of its height, so `r0 < a2 - s·W`, `r2 > a0 + s·W`, and the same in
+/// y: with each region a point `(r0, r1, r2, r3)`, a box query in four dimensions finds
+/// just those, where a query by overlap alone would also find every small region inside.
+pub(crate) struct DontCareRegions {
+    tree: RTree<[f64; 4]>,
+    /// Regions with a NaN or a coordinate beyond `±COORDINATE_LIMIT`, which the tree
+    /// cannot order or hold as they are: always checked.
+    unordered: Vec<[f64; 4]>,
+}
+
+impl DontCareRegions {
+    pub(crate) fn new(mut boxes: Vec<[f64; 4]>) -> DontCareRegions {
+        // A region repeated covers no more than once (a file of one line repeated is the
+        // likeliest huge one), and each copy would be checked against every detection.
+        boxes.sort_unstable_by_key(|b| b.map(f64::to_bits));
+        boxes.dedup_by_key(|b| b.map(f64::to_bits));
+        let (points, unordered) = boxes
+            .into_iter()
+            .partition(|b| b.iter().all(|v| v.abs() < COORDINATE_LIMIT));
+        DontCareRegions {
+            tree: RTree::bulk_load(points),
+            unordered,
+        }
+    }
+
+    /// Whether more than `share` of `image_box`'s area lies inside one region
+    /// ([`overlap_of_first`] above `share`, which must not be negative).
+    pub(crate) fn cover(&self, image_box: &[f64; 4], share: f64) -> bool {
+        assert!(
+            share >= 0.0,
+            "a negative share would count regions apart from the box"
+        );
+        let covers = |region: &[f64; 4]| overlap_of_first(image_box, region) > share;
+        if self.unordered.iter().any(covers) {
+            return true;
+        }
+        let [a0, a1, a2, a3] = *image_box;
+        let (width, height) = (a2 - a0, a3 - a1);
+        let plain = [a0, a1, a2, a3, width, height]
+            .iter()
+            .all(|v| v.is_finite());
+        if !(plain && width > 0.0 && height > 0.0) {
+            // Nothing to narrow the search with; such a box is rare, so ask every region.
+            return self.tree.iter().any(covers);
+        }
+        // Widened so that rounding in these bounds cannot shut out a region that covers.
+        let slack_x = 1e-9 * (a0.abs() + a2.abs() + width);
+        let slack_y = 1e-9 * (a1.abs() + a3.abs() + height);
+        let lower = [
+            -COORDINATE_LIMIT,
+            -COORDINATE_LIMIT,
+            a0 + share * width - slack_x,
+            a1 + share * height - slack_y,
+        ];
+        let upper = [
+            a2 - share * width + slack_x,
+            a3 - share * height + slack_y,
+            COORDINATE_LIMIT,
+            COORDINATE_LIMIT,
+        ];
+        let query = AABB::from_corners(lower.map(clamped), upper.map(clamped));
+        // The tree's internal iteration: its iterator costs several times more per region.
+        let found = self.tree.locate_in_envelope_int(query, |region| {
+            if covers(region) {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        });
+        found.is_break()
+    }
+}
+
+fn clamped(v: f64) -> f64 {
+    v.clamp(-COORDINATE_LIMIT, COORDINATE_LIMIT)
 }

@@ -16,6 +16,11 @@
 //! APs are fractions in 0..1 (the table prints percent); `None`/`null` where a bin or
 //! difficulty has no ground truth.
 //!
+//! Both metrics keep, per frame, only the detection–ground truth pairs whose IoU exceeds
+//! the lowest threshold they compare it with (0.5 and 0.7; every comparison is strict, so
+//! no other pair can change a result), found through an R-tree of box extents: memory and
+//! time follow the pairs that overlap, not detections × ground truths.
+//!
 //! # The paper's metric ([`evaluate_paper`])
 //!
 //! Car AP in the BEV (LiDAR frame, exact oriented IoU from pixor-geometry) at IoU 0.7 and
@@ -74,10 +79,12 @@ mod dataset;
 mod error;
 mod image_plane;
 mod kitti;
+mod overlaps;
 mod paper;
 mod plot;
 mod predictions;
 mod report;
+mod spatial;
 #[cfg(test)]
 mod tests;
 

@@ -1,10 +1,11 @@
 //! The PIXOR paper's metric: BEV AP on Car by range (0–30, 30–50, 50–70, 0–70 m), at IoU
 //! 0.7 and averaged over IoU 0.5:0.05:0.95, with one-to-one greedy matching by score.
 
-use pixor_geometry::{iou, BevBox};
+use pixor_geometry::BevBox;
 
 use crate::curve::{Outcome, PrCurve};
-use crate::image_plane::{centre_in_image, image_box, overlap_of_first};
+use crate::image_plane::{centre_in_image, image_box, DontCareRegions};
+use crate::overlaps::Overlaps;
 use crate::Frame;
 
 /// IoU thresholds of AP_avg: 0.5, 0.55, ..., 0.95 (written out so none is off by rounding).
@@ -122,12 +123,14 @@ struct Detection {
     in_dontcare: bool,
 }
 
-/// One frame reduced to what the metric reads, with its detection × ground truth IoUs.
+/// One frame reduced to what the metric reads, with its overlapping pairs.
 struct PreparedFrame {
     ground_truth: Vec<GroundTruth>,
     /// Sorted by descending score (ties keep file order).
     detections: Vec<Detection>,
-    ious: Vec<Vec<f64>>,
+    /// Row d: the ground truths detection d overlaps by more than the lowest of
+    /// [`IOU_THRESHOLDS`]. Every comparison is strict, so no other pair can matter.
+    overlaps: Overlaps,
 }
 
 /// Evaluates every bin of [`RANGE_BINS`] at every threshold of [`IOU_THRESHOLDS`].
@@ -165,22 +168,24 @@ pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Vec<RangeResult> {
 /// A detection left over is ignored when it overlaps a ground truth not counted here
 /// (another class, another bin, outside the ROI) or lies in a DontCare area; else false.
 fn match_frame(frame: &PreparedFrame, bin: &RangeBin, threshold: f64) -> Vec<Outcome> {
-    let counted: Vec<bool> = frame
-        .ground_truth
-        .iter()
-        .map(|g| g.counted && bin.contains(g.distance))
-        .collect();
+    let counted = |g: usize| {
+        let truth = &frame.ground_truth[g];
+        truth.counted && bin.contains(truth.distance)
+    };
     let mut matched = vec![false; frame.ground_truth.len()];
     let mut outcomes = Vec::new();
     for (d, detection) in frame.detections.iter().enumerate() {
         if !bin.contains(detection.distance) {
             continue;
         }
-        let ious = &frame.ious[d];
-        let best = (0..ious.len())
-            .filter(|&g| counted[g] && !matched[g] && ious[g] > threshold)
-            .max_by(|&a, &b| ious[a].total_cmp(&ious[b]));
-        if let Some(g) = best {
+        // Ground truths ascending, as a dense row would be scanned: of equal IoUs the
+        // last wins (`max_by`), the same one as before the rows were sparse.
+        let overlaps = frame.overlaps.row(d);
+        let best = overlaps
+            .iter()
+            .filter(|&&(g, iou)| counted(g) && !matched[g] && iou > threshold)
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some(&(g, _)) = best {
             matched[g] = true;
             outcomes.push(Outcome {
                 score: detection.score,
@@ -188,7 +193,9 @@ fn match_frame(frame: &PreparedFrame, bin: &RangeBin, threshold: f64) -> Vec<Out
             });
             continue;
         }
-        let on_ignored = (0..ious.len()).any(|g| !counted[g] && ious[g] > threshold);
+        let on_ignored = overlaps
+            .iter()
+            .any(|&(g, iou)| !counted(g) && iou > threshold);
         if !on_ignored && !detection.in_dontcare {
             outcomes.push(Outcome {
                 score: detection.score,
@@ -202,11 +209,11 @@ fn match_frame(frame: &PreparedFrame, bin: &RangeBin, threshold: f64) -> Vec<Out
 fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
     let calib = &frame.calib;
     let mut ground_truth = Vec::new();
-    let mut dontcare = Vec::new();
+    let mut dontcare_boxes = Vec::new();
     for label in &frame.ground_truth {
         let is_car = label.kind.eq_ignore_ascii_case("Car");
         if label.kind.eq_ignore_ascii_case("DontCare") {
-            dontcare.push(label.bbox);
+            dontcare_boxes.push(label.bbox);
         } else if is_car
             || IGNORED_CLASSES
                 .iter()
@@ -223,6 +230,7 @@ fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
             });
         }
     }
+    let dontcare = DontCareRegions::new(dontcare_boxes);
     let mut detections: Vec<Detection> = frame
         .predictions
         .iter()
@@ -234,21 +242,20 @@ fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
             bev: p.bev,
             score: p.score,
             distance: p.bev.x.hypot(p.bev.y),
-            in_dontcare: image_box(p, calib, frame.image_size).is_some_and(|b| {
-                dontcare
-                    .iter()
-                    .any(|dc| overlap_of_first(&b, dc) > DONTCARE_OVERLAP)
-            }),
+            in_dontcare: image_box(p, calib, frame.image_size)
+                .is_some_and(|b| dontcare.cover(&b, DONTCARE_OVERLAP)),
         })
         .collect();
     detections.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let ious = detections
-        .iter()
-        .map(|d| ground_truth.iter().map(|g| iou(&d.bev, &g.bev)).collect())
-        .collect();
+    let lowest_threshold = IOU_THRESHOLDS.iter().copied().fold(f64::INFINITY, f64::min);
+    let overlaps = Overlaps::above(
+        &detections.iter().map(|d| d.bev).collect::<Vec<_>>(),
+        &ground_truth.iter().map(|g| g.bev).collect::<Vec<_>>(),
+        lowest_threshold,
+    );
     PreparedFrame {
         ground_truth,
         detections,
-        ious,
+        overlaps,
     }
 }

@@ -1,8 +1,7 @@
 //! The devkit's per-class evaluation, function by function: `cleanData`,
 //! `computeStatistics`, `getThresholds` and `eval_class` of `evaluate_object.cpp`.
 
-use super::{Difficulty, KittiFrame, KittiOptions, MIN_OVERLAP};
-use crate::image_plane::overlap_of_first;
+use super::{Difficulty, KittiFrame};
 
 /// `cleanData`: 0 counted, 1 ignored (neighbour class or too hard), -1 not evaluated.
 fn clean_data(frame: &KittiFrame, difficulty: Difficulty) -> (Vec<i8>, Vec<i8>, usize) {
@@ -68,7 +67,6 @@ fn compute_statistics(
     ignored_gt: &[i8],
     ignored_det: &[i8],
     threshold: Option<f64>,
-    options: &KittiOptions,
 ) -> Statistics {
     let compute_fp = threshold.is_some();
     let below_threshold: Vec<bool> = frame
@@ -86,12 +84,10 @@ fn compute_statistics(
         let mut best_score = f64::NEG_INFINITY;
         let mut max_overlap = 0.0;
         let mut assigned_ignored_det = false;
-        for d in 0..frame.det.len() {
+        // Detections ascending, each overlapping more than MIN_OVERLAP: the devkit's loop
+        // over all detections with those at or below it skipped.
+        for &(d, overlap) in frame.overlaps.row(g) {
             if ignored_det[d] == -1 || assigned[d] || below_threshold[d] {
-                continue;
-            }
-            let overlap = frame.overlaps[d][g];
-            if overlap <= MIN_OVERLAP {
                 continue;
             }
             if !compute_fp {
@@ -120,22 +116,12 @@ fn compute_statistics(
         }
     }
     if compute_fp {
-        let open = |assigned: &[bool], d: usize| {
-            !(assigned[d] || ignored_det[d] != 0 || below_threshold[d])
-        };
-        stat.fp = (0..frame.det.len()).filter(|&d| open(&assigned, d)).count();
-        if options.dontcare_image_overlap {
-            for dc in frame.gt.iter().filter(|g| g.is("DontCare")) {
-                for d in 0..frame.det.len() {
-                    if open(&assigned, d)
-                        && overlap_of_first(&frame.det[d].bbox, &dc.bbox) > MIN_OVERLAP
-                    {
-                        assigned[d] = true;
-                        stat.fp -= 1;
-                    }
-                }
-            }
-        }
+        // The devkit then assigns each still open detection inside a DontCare region to
+        // it (`in_dontcare` is all false without that option): it is no false positive.
+        stat.fp = (0..frame.det.len())
+            .filter(|&d| !(assigned[d] || ignored_det[d] != 0 || below_threshold[d]))
+            .filter(|&d| !frame.in_dontcare[d])
+            .count();
     }
     stat
 }
@@ -187,7 +173,6 @@ pub(super) fn eval_class(
     frames: &[KittiFrame],
     difficulty: Difficulty,
     n_sample: usize,
-    options: &KittiOptions,
 ) -> (Vec<f64>, usize) {
     let mut n_gt = 0;
     let mut scores = Vec::new();
@@ -195,7 +180,7 @@ pub(super) fn eval_class(
     for frame in frames {
         let (ignored_gt, ignored_det, frame_gt) = clean_data(frame, difficulty);
         n_gt += frame_gt;
-        scores.extend(compute_statistics(frame, &ignored_gt, &ignored_det, None, options).scores);
+        scores.extend(compute_statistics(frame, &ignored_gt, &ignored_det, None).scores);
         cleaned.push((ignored_gt, ignored_det));
     }
     let thresholds = get_thresholds(&mut scores, n_gt, n_sample);
@@ -203,7 +188,7 @@ pub(super) fn eval_class(
     for (t, &threshold) in thresholds.iter().enumerate().take(n_sample) {
         let (mut tp, mut fp) = (0, 0);
         for (frame, (ignored_gt, ignored_det)) in frames.iter().zip(&cleaned) {
-            let stat = compute_statistics(frame, ignored_gt, ignored_det, Some(threshold), options);
+            let stat = compute_statistics(frame, ignored_gt, ignored_det, Some(threshold));
             tp += stat.tp;
             fp += stat.fp;
         }

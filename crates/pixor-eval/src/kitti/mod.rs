@@ -2,10 +2,12 @@
 //! 40 recall points: a port of the devkit's `evaluate_object.cpp` (`cleanData`,
 //! `computeStatistics`, `getThresholds`, `eval_class`), in the camera frame like it.
 
-use pixor_geometry::{iou, BevBox};
+use pixor_geometry::BevBox;
 use pixor_kitti::Label;
 
 use crate::curve::{kitti_ap_r11, kitti_ap_r40};
+use crate::image_plane::DontCareRegions;
+use crate::overlaps::Overlaps;
 use crate::Frame;
 
 mod devkit;
@@ -93,21 +95,25 @@ struct KittiFrame<'a> {
     gt_labels: &'a [Label],
     det: Vec<Object>,
     scores: Vec<f64>,
-    /// `overlaps[d][g]`: BEV IoU of detection d and ground truth g.
-    overlaps: Vec<Vec<f64>>,
+    /// Row g: the detections whose BEV IoU with ground truth g exceeds [`MIN_OVERLAP`],
+    /// the only ones the devkit's assignment considers.
+    overlaps: Overlaps,
+    /// Per detection: its image box lies more than [`MIN_OVERLAP`] inside a DontCare
+    /// region; all false unless [`KittiOptions::dontcare_image_overlap`].
+    in_dontcare: Vec<bool>,
 }
 
 /// Evaluates Car BEV AP at every difficulty.
 pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> KittiResult {
-    let prepared: Vec<KittiFrame> = frames.iter().map(prepare).collect();
+    let prepared: Vec<KittiFrame> = frames.iter().map(|f| prepare(f, options)).collect();
     let mut result = KittiResult {
         r11: [None; 3],
         r40: [None; 3],
         ground_truth: [0; 3],
     };
     for (k, difficulty) in Difficulty::ALL.into_iter().enumerate() {
-        let (precision_11, n_gt) = eval_class(&prepared, difficulty, 11, options);
-        let (precision_41, _) = eval_class(&prepared, difficulty, 41, options);
+        let (precision_11, n_gt) = eval_class(&prepared, difficulty, 11);
+        let (precision_41, _) = eval_class(&prepared, difficulty, 41);
         result.ground_truth[k] = n_gt;
         if n_gt > 0 {
             result.r11[k] = Some(kitti_ap_r11(&precision_11));
@@ -120,7 +126,7 @@ pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> KittiResult {
 /// The camera-frame objects of a frame. A JSON detection gets the label
 /// `pixor detect --format kitti` would write for it (its 3D box projected); one that
 /// misses the image is left out, as it would be from such a file.
-fn prepare(frame: &Frame) -> KittiFrame<'_> {
+fn prepare<'a>(frame: &'a Frame, options: &KittiOptions) -> KittiFrame<'a> {
     let gt: Vec<Object> = frame.ground_truth.iter().map(Object::from_label).collect();
     let mut det = Vec::new();
     let mut scores = Vec::new();
@@ -136,15 +142,30 @@ fn prepare(frame: &Frame) -> KittiFrame<'_> {
             scores.push(p.score);
         }
     }
-    let overlaps = det
-        .iter()
-        .map(|d| gt.iter().map(|g| iou(&d.bev, &g.bev)).collect())
-        .collect();
+    let overlaps = Overlaps::above(
+        &gt.iter().map(|g| g.bev).collect::<Vec<_>>(),
+        &det.iter().map(|d| d.bev).collect::<Vec<_>>(),
+        MIN_OVERLAP,
+    );
+    let in_dontcare = if options.dontcare_image_overlap {
+        let regions = gt
+            .iter()
+            .filter(|g| g.is("DontCare"))
+            .map(|g| g.bbox)
+            .collect();
+        let regions = DontCareRegions::new(regions);
+        det.iter()
+            .map(|d| regions.cover(&d.bbox, MIN_OVERLAP))
+            .collect()
+    } else {
+        vec![false; det.len()]
+    };
     KittiFrame {
         gt,
         gt_labels: &frame.ground_truth,
         det,
         scores,
         overlaps,
+        in_dontcare,
     }
 }

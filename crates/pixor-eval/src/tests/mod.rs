@@ -1,6 +1,8 @@
-//! Hand-built scenes with known answers for both metrics.
+//! Hand-built scenes with known answers for both metrics, and the sparse overlap lists
+//! against the dense pairs they replace.
 
 mod kitti_cases;
+mod overlaps_cases;
 mod paper_cases;
 mod plot_cases;
 mod predictions_cases;
