@@ -16,11 +16,17 @@ mod frames;
 mod memory;
 mod network;
 mod nms;
+mod profile;
 mod reference;
 mod stats;
 mod voxelize;
 
 use clap::{Parser, Subcommand};
+
+// The allocator the `pixor` binary ships with, so that tract is measured as users run
+// it: under glibc every fresh activation of tens of MB is mapped anew each frame.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[derive(Parser)]
 #[command(
@@ -42,6 +48,8 @@ enum Command {
     Network(network::NetworkArgs),
     /// Peak resident memory of `pixor detect`.
     Memory(memory::MemoryArgs),
+    /// Where tract's time goes, node by node (plain graph).
+    Profile(profile::ProfileArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -50,6 +58,7 @@ fn main() -> std::process::ExitCode {
         Command::Nms(args) => nms::run(args),
         Command::Network(args) => network::run(args),
         Command::Memory(args) => memory::run(args),
+        Command::Profile(args) => profile::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
