@@ -118,6 +118,18 @@ impl Profile {
             path: path.display().to_string(),
             reason: e.message().to_string(),
         })?;
+        // `detector_config` names one channel per height slice: a zero or tiny
+        // resolution.z must be refused before it asks for billions of names (or usize::MAX).
+        let (z, resolution_z) = (profile.detector.roi.z, profile.detector.resolution.z);
+        let height_slices = pixor_config::axis_cells(z, resolution_z);
+        if height_slices > MAX_HEIGHT_SLICES {
+            return Err(BuildError::Profile {
+                path: path.display().to_string(),
+                reason: format!(
+                    "roi.z {z:?} and resolution.z {resolution_z} give {height_slices} height slices (allowed at most {MAX_HEIGHT_SLICES})"
+                ),
+            });
+        }
         profile.detector_config().validate().map_err(|e| BuildError::Profile {
             path: path.display().to_string(),
             reason: e.to_string(),
@@ -191,6 +203,10 @@ impl Profile {
 }
 
 pub const OUTPUT_STRIDE: usize = 4;
+
+/// The most height slices a profile may give: pixor-config's limit on cells along any axis,
+/// so every profile this refuses would fail the configuration's own validation too.
+const MAX_HEIGHT_SLICES: usize = 1 << 16;
 
 #[cfg(test)]
 mod tests {
