@@ -142,7 +142,8 @@ fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
 /// arithmetic would overflow (sizes from a file can be anything).
 fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option<usize> {
     let padded = input.checked_add(pad)?;
-    (padded >= kernel && stride > 0).then(|| (padded - kernel) / stride + 1)
+    // A kernel of 0 (a MaxPool without kernel_shape) over usize::MAX padded cells overflows the + 1.
+    (padded >= kernel && stride > 0).then(|| ((padded - kernel) / stride).checked_add(1)).flatten()
 }
 
 /// Output shape of `op` named `node` applied to `inputs`, checking the parameters'
@@ -227,7 +228,9 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
                         format!("inputs {:?} and {s:?} differ outside the channel axis", inputs[0]),
                     ));
                 }
-                out[1] += s[1];
+                out[1] = out[1].checked_add(s[1]).ok_or_else(|| {
+                    shape_error(node, op, format!("the channels of its {} inputs overflow", inputs.len()))
+                })?;
             }
             out
         }

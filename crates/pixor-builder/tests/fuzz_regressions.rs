@@ -1,9 +1,9 @@
-//! Inputs the fuzz targets (`fuzz/`, target `profile_toml`) found to crash the builder,
-//! minimized and inlined, each kept as the error it must now be.
+//! Inputs that crashed the builder under the fuzz targets (`fuzz/`: `profile_toml`,
+//! `onnx_model`), minimized and inlined, each kept as the error it must now be.
 
 use std::path::Path;
 
-use pixor_builder::Profile;
+use pixor_builder::{onnx_read, Profile};
 
 /// The golden tiny profile with `resolution.z = 0.0`: roi.z / 0 is infinite, so the profile
 /// asked for usize::MAX height-slice channel names and `Profile::parse` panicked with
@@ -61,6 +61,54 @@ fn a_profile_with_a_nanometre_z_resolution_is_an_error() {
     let err = parse_error(text.as_bytes());
     assert!(
         err.contains("fuzz/profile.toml") && err.contains("height slices"),
+        "{err}"
+    );
+}
+
+/// An ONNX model (valid `pixor.config`, no weights) whose Concat reads the input
+/// `x` [1, 2^63 - 1, 1, 1] three times: adding the channels overflowed in `infer_shape`.
+const CONCAT_CHANNELS_OVERFLOW: &[u8] =
+    b"\x08\x08:[\x0a&\x0a\x01x\x0a\x01x\x0a\x01x\x12\x01y\x1a\x03cat\"\x06Concat*\x0b\x0a\x04axis\x18\
+    \x01\xa0\x01\x02\x12\x01gZ#\x0a\x01x\x12\x1e\x0a\x1c\x08\x01\x12\x18\x0a\x02\x08\x01\x0a\x0a\x08\
+    \xff\xff\xff\xff\xff\xff\xff\xff\x7f\x0a\x02\x08\x01\x0a\x02\x08\x01b\x09\x0a\x01y\x12\x04\x0a\
+    \x02\x08\x01B\x04\x0a\x00\x10\x11r\x87\x03\x0a\x0cpixor.config\x12\xf6\x02{\"format_version\":1,\
+    \"profile\":\"p\",\"roi\":{\"x\":[0.0,0.4],\"y\":[0.0,0.4],\"z\":[0.0,0.1]},\"resolution\":{\"xy\
+    \":0.1,\"z\":0.1},\"channels\":[\"occupancy_z00\",\"reflectance_mean\"],\"input_shape\":[1,2,4,4\
+    ],\"output_stride\":4,\"target_mean\":[0,0,0,0,0,0],\"target_std\":[1,1,1,1,1,1],\"cell_anchor\"\
+    :\"center\",\"yaw_convention\":\"lidar_ccw_from_x\",\"score_threshold\":0.5,\"nms_iou\":0.1,\"pr\
+    e_nms_top_k\":1}";
+
+/// An ONNX model whose MaxPool has no kernel_shape (kernel 0) and pads [2^63 - 1, 0, 1, 0]
+/// over the input `x` [1, 1, 2^63 - 1, 1]: usize::MAX padded rows, and the output size's
+/// `+ 1` overflowed in `infer_shape`.
+const MAX_POOL_OUTPUT_OVERFLOW: &[u8] =
+    b"\x08\x08:e\x0a0\x0a\x01x\x12\x01y\x1a\x04pool\"\x07MaxPool*\x19\x0a\x04pads@\xff\xff\xff\xff\xff\
+    \xff\xff\xff\x7f@\x00@\x01@\x00\xa0\x01\x07\x12\x01gZ#\x0a\x01x\x12\x1e\x0a\x1c\x08\x01\x12\x18\
+    \x0a\x02\x08\x01\x0a\x02\x08\x01\x0a\x0a\x08\xff\xff\xff\xff\xff\xff\xff\xff\x7f\x0a\x02\x08\x01\
+    b\x09\x0a\x01y\x12\x04\x0a\x02\x08\x01B\x04\x0a\x00\x10\x11r\x87\x03\x0a\x0cpixor.config\x12\xf6\
+    \x02{\"format_version\":1,\"profile\":\"p\",\"roi\":{\"x\":[0.0,0.4],\"y\":[0.0,0.4],\"z\":[0.0,\
+    0.1]},\"resolution\":{\"xy\":0.1,\"z\":0.1},\"channels\":[\"occupancy_z00\",\"reflectance_mean\"\
+    ],\"input_shape\":[1,2,4,4],\"output_stride\":4,\"target_mean\":[0,0,0,0,0,0],\"target_std\":[1,\
+    1,1,1,1,1],\"cell_anchor\":\"center\",\"yaw_convention\":\"lidar_ccw_from_x\",\"score_threshold\
+    \":0.5,\"nms_iou\":0.1,\"pre_nms_top_k\":1}";
+
+fn onnx_error(bytes: &[u8]) -> String {
+    let path = Path::new("fuzz/model.onnx");
+    let model = onnx_read::decode(bytes, path).expect("the inlined bytes are an ONNX model");
+    onnx_read::from_model_proto(&model, path).unwrap_err().to_string()
+}
+
+#[test]
+fn an_onnx_concat_whose_channels_overflow_is_an_error() {
+    let err = onnx_error(CONCAT_CHANNELS_OVERFLOW);
+    assert!(err.contains("node cat (Concat)") && err.contains("overflow"), "{err}");
+}
+
+#[test]
+fn an_onnx_max_pool_over_usize_max_padded_rows_is_an_error() {
+    let err = onnx_error(MAX_POOL_OUTPUT_OVERFLOW);
+    assert!(
+        err.contains("node pool (MaxPool)") && err.contains("does not fit"),
         "{err}"
     );
 }
