@@ -11,11 +11,11 @@ use pixor_builder::profile::Backbone;
 use pixor_builder::{onnx_read, Network, Profile};
 use pixor_fuzz::{assert_names, trace};
 
-/// Parameter values a profile may ask for before this target skips building it: parse
-/// refuses no width or depth, so a valid profile can demand any amount of memory
-/// (see README.md, findings), and the fuzzer would stop at the first such input.
+/// Parameter values a profile may ask for before this target skips building it. The builder
+/// itself refuses networks past 2^28 values or 2^16 nodes (`graph_builder.rs`); building
+/// one that large takes seconds, so the target stays well under it to keep its speed.
 const MAX_PARAMETER_VALUES: u128 = 1 << 24;
-/// Convolutions, likewise: graph construction looks names up linearly.
+/// Convolutions, likewise.
 const MAX_CONVS: u128 = 2_000;
 
 /// An upper bound on (convolutions, parameter values): every conv counted at the

@@ -7,14 +7,24 @@ use crate::BuildError;
 /// PyTorch's BatchNorm2d default.
 pub const BN_EPSILON: f32 = 1e-5;
 
+/// The most parameter values a built network may hold: 2^28, 1 GiB as float32, over 100
+/// times the paper's network. A profile is a file from anyone, and its widths and depths
+/// multiply: without a cap, a valid profile could ask for any amount of memory.
+pub const MAX_PARAMETER_VALUES: usize = 1 << 28;
+/// The most nodes a built network may have (the paper's has 136): a cap on build time.
+pub const MAX_NODES: usize = 1 << 16;
+
 pub struct GraphBuilder {
     graph: Graph,
     seed: u64,
+    /// Names taken so far, for the duplicate check (a linear search made deep profiles quadratic).
+    names: std::collections::HashSet<String>,
+    parameter_values: usize,
 }
 
 impl GraphBuilder {
     pub fn new(seed: u64) -> Self {
-        GraphBuilder { graph: Graph::default(), seed }
+        GraphBuilder { graph: Graph::default(), seed, names: Default::default(), parameter_values: 0 }
     }
 
     pub fn shape(&self, id: NodeId) -> Shape {
@@ -22,6 +32,7 @@ impl GraphBuilder {
     }
 
     pub fn input(&mut self, name: &str, shape: Shape) -> NodeId {
+        self.names.insert(name.into());
         self.graph.nodes.push(Node { name: name.into(), op: Op::Input, inputs: vec![], shape });
         self.graph.nodes.len() - 1
     }
@@ -31,13 +42,26 @@ impl GraphBuilder {
     /// var 1). Architectures may adjust a layer's start afterwards (the residual
     /// branches' last BN starts at zero, the score head at the focal-loss prior).
     pub fn add(&mut self, name: &str, op: Op, inputs: &[NodeId]) -> Result<NodeId, BuildError> {
-        if self.graph.node_id(name).is_some() {
-            return Err(BuildError::Shape { node: name.into(), op: op.onnx_type(), detail: "duplicate node name".into() });
+        let refuse = |detail: String| BuildError::Shape { node: name.into(), op: op.onnx_type(), detail };
+        if self.names.contains(name) {
+            return Err(refuse("duplicate node name".into()));
+        }
+        if self.graph.nodes.len() >= MAX_NODES {
+            return Err(refuse(format!("the network would have more than {MAX_NODES} nodes (the limit of a built network)")));
         }
         let shapes: Vec<Shape> = inputs.iter().map(|&i| self.graph.nodes[i].shape).collect();
         if let Some(first) = shapes.first() {
             for (suffix, shape) in op.param_specs(first) {
                 let pname = format!("{name}.{suffix}");
+                let values = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+                match values.and_then(|v| v.checked_add(self.parameter_values)) {
+                    Some(total) if total <= MAX_PARAMETER_VALUES => self.parameter_values = total,
+                    _ => {
+                        return Err(refuse(format!(
+                            "parameter {pname} {shape:?} takes the network past {MAX_PARAMETER_VALUES} parameter values (1 GiB as float32, the limit of a built network)"
+                        )))
+                    }
+                }
                 let tensor = match (suffix, &op) {
                     ("weight", Op::Conv(_) | Op::ConvTranspose(_)) => kaiming_normal(shape, self.seed, &pname),
                     ("weight" | "running_var", Op::BatchNorm { .. }) => Tensor::filled(shape, 1.0),
@@ -47,6 +71,7 @@ impl GraphBuilder {
             }
         }
         let shape = infer_shape(name, &op, &shapes, &self.graph.params)?;
+        self.names.insert(name.into());
         self.graph.nodes.push(Node { name: name.into(), op, inputs: inputs.to_vec(), shape });
         Ok(self.graph.nodes.len() - 1)
     }

@@ -112,3 +112,29 @@ fn an_onnx_max_pool_over_usize_max_padded_rows_is_an_error() {
         "{err}"
     );
 }
+
+/// `fuzz/regressions/profile_toml/<name>`: a profile the fuzz target skipped building.
+fn build_error(name: &str) -> String {
+    let path = pixor_testkit::workspace_root().join("fuzz/regressions/profile_toml").join(name);
+    let profile = Profile::load(&path).expect("the profile itself is valid");
+    let started = std::time::Instant::now();
+    let err = pixor_builder::Network::from_profile(&profile, 0).expect_err("the build is refused").to_string();
+    // Informational: both inputs were refused in well under a second once capped.
+    println!("{name}: refused in {:?}", started.elapsed());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    err
+}
+
+/// Stem [100000, 100000]: `kaiming_normal` asked for 360 GB and aborted.
+#[test]
+fn a_profile_whose_stem_needs_360_gb_of_weights_is_refused() {
+    let err = build_error("oom_stem_100000_channels.toml");
+    assert!(err.contains("backbone.conv2") && err.contains("parameter values"), "{err}");
+}
+
+/// Units [100000, 2, 2, 1]: a million nodes, each added after a linear name lookup.
+#[test]
+fn a_profile_with_100000_units_is_refused() {
+    let err = build_error("timeout_100000_units.toml");
+    assert!(err.contains("nodes"), "{err}");
+}
