@@ -38,6 +38,14 @@ impl Reader<'_> {
         })
     }
 
+    /// As [`Self::ints`] for an attribute the op cannot do without.
+    fn required_ints<const N: usize>(&self, node: &pb::NodeProto, name: &str) -> Result<[usize; N], BuildError> {
+        if self.attr(node, name).is_none() {
+            return Err(self.err(format!("node {}: attribute {name} is required", node.name)));
+        }
+        self.ints(node, name, [0; N])
+    }
+
     fn float(&self, node: &pb::NodeProto, name: &str, default: f32) -> f32 {
         self.attr(node, name).map(|a| a.f).unwrap_or(default)
     }
@@ -70,7 +78,7 @@ impl Reader<'_> {
                 }
             }
             "MaxPool" => Op::MaxPool(MaxPool {
-                kernel: self.ints(node, "kernel_shape", [0, 0])?,
+                kernel: self.required_ints(node, "kernel_shape")?,
                 stride: self.ints(node, "strides", [1, 1])?,
                 pads: self.ints(node, "pads", [0; 4])?,
             }),
@@ -138,15 +146,17 @@ pub fn from_model_proto(model: &pb::ModelProto, path: &Path) -> Result<(Graph, D
     let initializers: HashMap<&str, &pb::TensorProto> = g.initializer.iter().map(|t| (t.name.as_str(), t)).collect();
     let mut graph = Graph::default();
     let mut producer: HashMap<String, usize> = HashMap::new();
+    let mut names = std::collections::HashSet::new();
     for vi in g.input.iter().filter(|vi| !initializers.contains_key(vi.name.as_str())) {
         let shape = static_shape(vi).ok_or_else(|| r.err(format!("input {} has no static 4-D float shape", vi.name)))?;
         producer.insert(vi.name.clone(), graph.nodes.len());
+        names.insert(vi.name.clone());
         graph.nodes.push(Node { name: vi.name.clone(), op: Op::Input, inputs: vec![], shape });
     }
     for node in &g.node {
         let name = if node.name.is_empty() { node.output.first().cloned().unwrap_or_default() } else { node.name.clone() };
         // Parameters are stored under node names: two nodes of one name would mix them.
-        if graph.node_id(&name).is_some() {
+        if !names.insert(name.clone()) {
             return Err(r.err(format!("node name {name:?} is used twice")));
         }
         let (activations, param_inputs): (Vec<&String>, Vec<&String>) =
@@ -180,7 +190,11 @@ pub fn from_model_proto(model: &pb::ModelProto, path: &Path) -> Result<(Graph, D
             graph.params.insert(format!("{name}.{suffix}"), Tensor { shape, data });
         }
         let in_shapes: Vec<Shape> = inputs.iter().map(|&i| graph.nodes[i].shape).collect();
-        let shape = crate::ir::infer_shape(&name, &op, &in_shapes, &graph.params)?;
+        // A model that does not fit together is a fault of the file: say which file.
+        let shape = crate::ir::infer_shape(&name, &op, &in_shapes, &graph.params).map_err(|e| match e {
+            BuildError::Shape { .. } => r.err(e.to_string()),
+            other => other,
+        })?;
         for out in &node.output {
             producer.insert(out.clone(), graph.nodes.len());
         }

@@ -80,7 +80,9 @@ const CONCAT_CHANNELS_OVERFLOW: &[u8] =
 
 /// An ONNX model whose MaxPool has no kernel_shape (kernel 0) and pads [2^63 - 1, 0, 1, 0]
 /// over the input `x` [1, 1, 2^63 - 1, 1]: usize::MAX padded rows, and the output size's
-/// `+ 1` overflowed in `infer_shape`.
+/// `+ 1` overflowed in `infer_shape`. Since then a MaxPool without kernel_shape (which ONNX
+/// requires) is refused first; the same bytes with `kernel_shape = [0, 0]` still reach the
+/// overflow check.
 const MAX_POOL_OUTPUT_OVERFLOW: &[u8] =
     b"\x08\x08:e\x0a0\x0a\x01x\x12\x01y\x1a\x04pool\"\x07MaxPool*\x19\x0a\x04pads@\xff\xff\xff\xff\xff\
     \xff\xff\xff\x7f@\x00@\x01@\x00\xa0\x01\x07\x12\x01gZ#\x0a\x01x\x12\x1e\x0a\x1c\x08\x01\x12\x18\
@@ -101,16 +103,22 @@ fn onnx_error(bytes: &[u8]) -> String {
 #[test]
 fn an_onnx_concat_whose_channels_overflow_is_an_error() {
     let err = onnx_error(CONCAT_CHANNELS_OVERFLOW);
-    assert!(err.contains("node cat (Concat)") && err.contains("overflow"), "{err}");
+    // Shape errors of a read model name the file too (they did not at first).
+    assert!(err.starts_with("fuzz/model.onnx: node cat (Concat)") && err.contains("overflow"), "{err}");
 }
 
 #[test]
 fn an_onnx_max_pool_over_usize_max_padded_rows_is_an_error() {
     let err = onnx_error(MAX_POOL_OUTPUT_OVERFLOW);
-    assert!(
-        err.contains("node pool (MaxPool)") && err.contains("does not fit"),
-        "{err}"
-    );
+    assert_eq!(err, "fuzz/model.onnx: node pool: attribute kernel_shape is required");
+    let path = Path::new("fuzz/model.onnx");
+    let mut model = onnx_read::decode(MAX_POOL_OUTPUT_OVERFLOW, path).unwrap();
+    let pool = &mut model.graph.as_mut().unwrap().node[0];
+    let mut kernel = pool.attribute[0].clone();
+    (kernel.name, kernel.ints) = ("kernel_shape".into(), vec![0, 0]);
+    pool.attribute.push(kernel);
+    let err = onnx_read::from_model_proto(&model, path).unwrap_err().to_string();
+    assert!(err.contains("node pool (MaxPool)") && err.contains("does not fit"), "{err}");
 }
 
 /// `fuzz/regressions/profile_toml/<name>`: a profile the fuzz target skipped building.

@@ -3,6 +3,8 @@
 
 mod cmd;
 
+mod error_line;
+
 use clap::{Parser, Subcommand};
 
 // Each frame allocates activations of tens of MB; glibc returns them to the kernel and
@@ -53,7 +55,7 @@ fn main() -> std::process::ExitCode {
         Ok(code) => code,
         Err(e) => {
             // One line: the context chain joined, naming the file and the reason.
-            eprintln!("pixor: error: {e:#}");
+            eprintln!("pixor: error: {}", error_line::one_line(&e));
             std::process::ExitCode::FAILURE
         }
     }

@@ -81,3 +81,16 @@ fn inspect_refuses_a_model_without_pixor_config() {
     std::fs::write(&junk, [0x08, 0x08]).unwrap(); // a valid ModelProto with only ir_version
     assert_one_line_failure(&pixor(&["inspect", path_str(&junk)]), &["junk.onnx", "pixor.config"]);
 }
+
+/// Found by the `profile_toml` fuzz target: a string value holding a newline (a TOML
+/// escape) was quoted as it is, and the error took two lines.
+#[test]
+fn an_error_quoting_a_newline_from_the_file_stays_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("anchor.toml");
+    let text = std::fs::read_to_string(model_config("pixor-kitti.toml")).unwrap();
+    std::fs::write(&profile, text.replace("cell_anchor = \"center\"", "cell_anchor = \"c\\nter\"")).unwrap();
+    let out = dir.path().join("m.onnx");
+    let o = pixor(&["export", "--config", path_str(&profile), "--out", path_str(&out)]);
+    assert_one_line_failure(&o, &["anchor.toml", "c\\nter"]);
+}

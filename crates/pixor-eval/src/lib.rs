@@ -125,9 +125,9 @@ pub struct Evaluation {
     pub report: Report,
 }
 
-pub fn evaluate(dataset: &Dataset, settings: &EvalSettings) -> Evaluation {
-    let ranges = evaluate_paper(&dataset.frames, &settings.roi);
-    let kitti = evaluate_kitti(&dataset.frames, &settings.kitti);
+pub fn evaluate(dataset: &Dataset, settings: &EvalSettings) -> Result<Evaluation, EvalError> {
+    let ranges = evaluate_paper(&dataset.frames, &settings.roi)?;
+    let kitti = evaluate_kitti(&dataset.frames, &settings.kitti)?;
     let report = Report::new(
         dataset.frames.len(),
         dataset.frames_without_predictions.clone(),
@@ -136,9 +136,9 @@ pub fn evaluate(dataset: &Dataset, settings: &EvalSettings) -> Evaluation {
         &kitti,
         settings.kitti.dontcare_image_overlap,
     );
-    Evaluation {
+    Ok(Evaluation {
         ranges,
         kitti,
         report,
-    }
+    })
 }

@@ -14,6 +14,41 @@ const BOUND_SLACK: f64 = 1e-6;
 /// Relative widening of a box's extent, so that rounding in it cannot cut off a corner.
 const EXTENT_PADDING: f64 = 1e-9;
 
+/// The most pairs one metric keeps over a whole evaluation: 2^25 pairs, 512 MiB. Real
+/// detections overlap a few ground truths each; only predictions stacked on each other by
+/// the thousand (a broken detector, a hostile file) come near it.
+pub(crate) const MAX_PAIRS: usize = 1 << 25;
+
+/// The pairs a metric may still keep: [`Overlaps::above`] draws from it.
+#[derive(Debug)]
+pub(crate) struct PairBudget(usize);
+
+impl PairBudget {
+    pub(crate) fn new() -> Self {
+        PairBudget(MAX_PAIRS)
+    }
+
+    #[cfg(test)]
+    pub(crate) fn with_limit(pairs: usize) -> Self {
+        PairBudget(pairs)
+    }
+}
+
+/// [`Overlaps::above`] ran past the [`PairBudget`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct TooManyPairs;
+
+impl TooManyPairs {
+    /// The error for frame `frame` of `metric`, where `detections` met `ground_truths`.
+    pub(crate) fn in_frame(self, metric: &str, frame: &str, detections: usize, ground_truths: usize, threshold: f64) -> crate::EvalError {
+        crate::EvalError::Invalid(format!(
+            "frame {frame}: {metric}: more than {MAX_PAIRS} detection/ground-truth pairs overlap by IoU > {threshold} \
+             over the evaluation (this frame has {detections} detections, {ground_truths} ground truths): boxes stacked \
+             on each other by the thousand; refused to bound memory"
+        ))
+    }
+}
+
 /// For each row box, the column boxes whose IoU with it exceeds a threshold, with that
 /// IoU, columns ascending (compressed sparse rows).
 #[derive(Debug, Clone, PartialEq)]
@@ -26,20 +61,22 @@ pub(crate) struct Overlaps {
 impl Overlaps {
     /// Every pair with `iou(row, column) > threshold`, the IoU exactly as
     /// [`pixor_geometry::iou`] gives it. `threshold` must be positive: pairs that do not
-    /// overlap are then never formed.
-    pub(crate) fn above(rows: &[BevBox], columns: &[BevBox], threshold: f64) -> Overlaps {
+    /// overlap are then never formed. The pairs kept are taken from `budget`.
+    pub(crate) fn above(rows: &[BevBox], columns: &[BevBox], threshold: f64, budget: &mut PairBudget) -> Result<Overlaps, TooManyPairs> {
         assert!(threshold > 0.0, "only pairs that overlap can be listed");
         // The tree holds the fewer boxes: it stays small, and each of the many is looked
         // up in it more cheaply than each of the few in a big one.
-        if columns.len() <= rows.len() {
-            Overlaps::looked_up(rows, columns, threshold)
+        let overlaps = if columns.len() <= rows.len() {
+            Overlaps::looked_up(rows, columns, threshold, budget.0)?
         } else {
-            Overlaps::looked_up(columns, rows, threshold).transposed(rows.len())
-        }
+            Overlaps::looked_up(columns, rows, threshold, budget.0)?.transposed(rows.len())
+        };
+        budget.0 -= overlaps.pairs.len();
+        Ok(overlaps)
     }
 
     /// [`Overlaps::above`] with the columns in the tree and each row looked up in it.
-    fn looked_up(rows: &[BevBox], columns: &[BevBox], threshold: f64) -> Overlaps {
+    fn looked_up(rows: &[BevBox], columns: &[BevBox], threshold: f64, max_pairs: usize) -> Result<Overlaps, TooManyPairs> {
         // An invalid box overlaps nothing (IoU 0), so it is neither indexed nor looked up.
         // What the bound reads rides along in the tree, next to the extent it finds.
         let index = BoxIndex::new(
@@ -56,6 +93,7 @@ impl Overlaps {
             if row.is_valid() {
                 let (row_extent, row_oriented) = (extent(row), Oriented::new(row));
                 let first = pairs.len();
+                let mut over_budget = false;
                 index.visit_touching(&row_extent, |(c, column_oriented), column_extent| {
                     let bound =
                         iou_bound(&row_oriented, &row_extent, &column_oriented, &column_extent);
@@ -64,14 +102,21 @@ impl Overlaps {
                     }
                     let overlap = iou(row, &columns[c]);
                     if overlap > threshold {
+                        if pairs.len() == max_pairs {
+                            over_budget = true;
+                            return;
+                        }
                         pairs.push((c, overlap));
                     }
                 });
+                if over_budget {
+                    return Err(TooManyPairs);
+                }
                 pairs[first..].sort_unstable_by_key(|&(c, _)| c);
             }
             starts.push(pairs.len());
         }
-        Overlaps { starts, pairs }
+        Ok(Overlaps { starts, pairs })
     }
 
     /// The same pairs listed by column: row `c` holds `(r, iou)` for each pair `(r, c)`.

@@ -5,7 +5,8 @@ use pixor_geometry::BevBox;
 
 use crate::curve::{Outcome, PrCurve};
 use crate::image_plane::{centre_in_image, image_box, DontCareRegions};
-use crate::overlaps::Overlaps;
+use crate::overlaps::{Overlaps, PairBudget};
+use crate::EvalError;
 use crate::Frame;
 
 /// IoU thresholds of AP_avg: 0.5, 0.55, ..., 0.95 (written out so none is off by rounding).
@@ -134,9 +135,13 @@ struct PreparedFrame {
 }
 
 /// Evaluates every bin of [`RANGE_BINS`] at every threshold of [`IOU_THRESHOLDS`].
-pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Vec<RangeResult> {
-    let prepared: Vec<PreparedFrame> = frames.iter().map(|f| prepare(f, roi)).collect();
-    RANGE_BINS
+///
+/// An error only when the frames' overlapping pairs exceed the memory bound
+/// ([`crate::overlaps::MAX_PAIRS`]).
+pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Result<Vec<RangeResult>, EvalError> {
+    let mut budget = PairBudget::new();
+    let prepared: Vec<PreparedFrame> = frames.iter().map(|f| prepare(f, roi, &mut budget)).collect::<Result<_, _>>()?;
+    Ok(RANGE_BINS
         .iter()
         .map(|bin| {
             let ground_truth = prepared
@@ -160,7 +165,7 @@ pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Vec<RangeResult> {
                 curves,
             }
         })
-        .collect()
+        .collect())
 }
 
 /// Greedy one-to-one matching in one bin: each detection, best score first, takes the
@@ -206,7 +211,7 @@ fn match_frame(frame: &PreparedFrame, bin: &RangeBin, threshold: f64) -> Vec<Out
     outcomes
 }
 
-fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
+fn prepare(frame: &Frame, roi: &Roi, budget: &mut PairBudget) -> Result<PreparedFrame, EvalError> {
     let calib = &frame.calib;
     let mut ground_truth = Vec::new();
     let mut dontcare_boxes = Vec::new();
@@ -252,10 +257,12 @@ fn prepare(frame: &Frame, roi: &Roi) -> PreparedFrame {
         &detections.iter().map(|d| d.bev).collect::<Vec<_>>(),
         &ground_truth.iter().map(|g| g.bev).collect::<Vec<_>>(),
         lowest_threshold,
-    );
-    PreparedFrame {
+        budget,
+    )
+    .map_err(|e| e.in_frame("paper metric", &frame.name, detections.len(), ground_truth.len(), lowest_threshold))?;
+    Ok(PreparedFrame {
         ground_truth,
         detections,
         overlaps,
-    }
+    })
 }

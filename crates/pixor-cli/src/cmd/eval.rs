@@ -88,7 +88,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
             dontcare_image_overlap: args.kitti_dontcare_2d,
         },
     };
-    let evaluation = pixor_eval::evaluate(&dataset, &settings);
+    let evaluation = pixor_eval::evaluate(&dataset, &settings)?;
     print!("{}", evaluation.report.table());
     if let Some(path) = &args.json {
         pixor_builder::write_atomically(path, evaluation.report.to_json().as_bytes())

@@ -7,7 +7,8 @@ use pixor_kitti::Label;
 
 use crate::curve::{kitti_ap_r11, kitti_ap_r40};
 use crate::image_plane::DontCareRegions;
-use crate::overlaps::Overlaps;
+use crate::overlaps::{Overlaps, PairBudget};
+use crate::EvalError;
 use crate::Frame;
 
 mod devkit;
@@ -104,8 +105,12 @@ struct KittiFrame<'a> {
 }
 
 /// Evaluates Car BEV AP at every difficulty.
-pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> KittiResult {
-    let prepared: Vec<KittiFrame> = frames.iter().map(|f| prepare(f, options)).collect();
+///
+/// An error only when the frames' overlapping pairs exceed the memory bound
+/// ([`crate::overlaps::MAX_PAIRS`]).
+pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiResult, EvalError> {
+    let mut budget = PairBudget::new();
+    let prepared: Vec<KittiFrame> = frames.iter().map(|f| prepare(f, options, &mut budget)).collect::<Result<_, _>>()?;
     let mut result = KittiResult {
         r11: [None; 3],
         r40: [None; 3],
@@ -120,13 +125,13 @@ pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> KittiResult {
             result.r40[k] = Some(kitti_ap_r40(&precision_41));
         }
     }
-    result
+    Ok(result)
 }
 
 /// The camera-frame objects of a frame. A JSON detection gets the label
 /// `pixor detect --format kitti` would write for it (its 3D box projected); one that
 /// misses the image is left out, as it would be from such a file.
-fn prepare<'a>(frame: &'a Frame, options: &KittiOptions) -> KittiFrame<'a> {
+fn prepare<'a>(frame: &'a Frame, options: &KittiOptions, budget: &mut PairBudget) -> Result<KittiFrame<'a>, EvalError> {
     let gt: Vec<Object> = frame.ground_truth.iter().map(Object::from_label).collect();
     let mut det = Vec::new();
     let mut scores = Vec::new();
@@ -146,7 +151,9 @@ fn prepare<'a>(frame: &'a Frame, options: &KittiOptions) -> KittiFrame<'a> {
         &gt.iter().map(|g| g.bev).collect::<Vec<_>>(),
         &det.iter().map(|d| d.bev).collect::<Vec<_>>(),
         MIN_OVERLAP,
-    );
+        budget,
+    )
+    .map_err(|e| e.in_frame("KITTI metric", &frame.name, det.len(), gt.len(), MIN_OVERLAP))?;
     let in_dontcare = if options.dontcare_image_overlap {
         let regions = gt
             .iter()
@@ -160,12 +167,12 @@ fn prepare<'a>(frame: &'a Frame, options: &KittiOptions) -> KittiFrame<'a> {
     } else {
         vec![false; det.len()]
     };
-    KittiFrame {
+    Ok(KittiFrame {
         gt,
         gt_labels: &frame.ground_truth,
         det,
         scores,
         overlaps,
         in_dontcare,
-    }
+    })
 }

@@ -5,7 +5,7 @@ use crate::kitti::get_thresholds;
 use crate::{evaluate_kitti, KittiOptions, KittiResult};
 
 fn kitti(frames: &[Frame]) -> KittiResult {
-    evaluate_kitti(frames, &KittiOptions::default())
+    evaluate_kitti(frames, &KittiOptions::default()).unwrap()
 }
 
 fn assert_all(values: [Option<f64>; 3], expected: [f64; 3], what: &str) {
@@ -121,7 +121,8 @@ fn dontcare_counts_only_when_asked_to() {
         &KittiOptions {
             dontcare_image_overlap: true,
         },
-    );
+    )
+    .unwrap();
     assert_all(with_2d.r40, [1.0; 3], "2D DontCare rule");
 }
 

@@ -8,7 +8,7 @@ use pixor_geometry::{iou, BevBox};
 use proptest::prelude::*;
 
 use crate::image_plane::{overlap_of_first, DontCareRegions};
-use crate::overlaps::Overlaps;
+use crate::overlaps::{Overlaps, PairBudget, TooManyPairs};
 
 /// Thresholds from a sliver of overlap to near identity, the metrics' among them.
 const THRESHOLDS: [f64; 5] = [1e-9, 0.1, 0.5, 0.7, 0.95];
@@ -74,7 +74,7 @@ proptest! {
         columns in crowd(),
     ) {
         for threshold in THRESHOLDS {
-            let sparse = Overlaps::above(&rows, &columns, threshold);
+            let sparse = Overlaps::above(&rows, &columns, threshold, &mut PairBudget::new()).unwrap();
             for (r, expected) in dense_rows(&rows, &columns, threshold).iter().enumerate() {
                 prop_assert_eq!(sparse.row(r), expected.as_slice(), "row {} at IoU {}", r, threshold);
             }
@@ -100,10 +100,10 @@ proptest! {
 #[test]
 fn rows_and_columns_may_be_empty() {
     let b = BevBox::new(0.0, 0.0, 0.0, 2.0, 4.0);
-    let none = Overlaps::above(&[], &[b], 0.5);
-    let no_columns = Overlaps::above(&[b, b], &[], 0.5);
+    let none = Overlaps::above(&[], &[b], 0.5, &mut PairBudget::new()).unwrap();
+    let no_columns = Overlaps::above(&[b, b], &[], 0.5, &mut PairBudget::new()).unwrap();
     assert!(no_columns.row(0).is_empty() && no_columns.row(1).is_empty());
-    assert_eq!(none, Overlaps::above(&[], &[], 0.5));
+    assert_eq!(none, Overlaps::above(&[], &[], 0.5, &mut PairBudget::new()).unwrap());
 }
 
 #[test]
@@ -126,4 +126,19 @@ fn a_box_with_a_nan_corner_is_checked_against_every_region() {
         DontCareRegions::new(regions.to_vec()).cover(&b, 0.5),
         expected
     );
+}
+
+#[test]
+fn pairs_past_the_budget_are_an_error_naming_the_frame() {
+    let car = BevBox::new(10.0, 0.0, 0.0, 1.6, 3.9);
+    // 3 × 4 identical boxes: 12 pairs at IoU 1.
+    let (rows, columns) = (vec![car; 3], vec![car; 4]);
+    let mut budget = PairBudget::with_limit(20);
+    assert_eq!(Overlaps::above(&rows, &columns, 0.5, &mut budget).unwrap().row(0).len(), 4);
+    // 8 left: the next 12 do not fit, whichever side holds the tree.
+    assert_eq!(Overlaps::above(&rows, &columns, 0.5, &mut budget), Err(TooManyPairs));
+    assert_eq!(Overlaps::above(&columns, &rows, 0.5, &mut budget), Err(TooManyPairs));
+    assert_eq!(Overlaps::above(&rows[..2], &columns, 0.5, &mut budget).unwrap().row(1).len(), 4);
+    let message = TooManyPairs.in_frame("paper metric", "000042", 3, 4, 0.5).to_string();
+    assert!(message.starts_with("frame 000042: paper metric: more than") && !message.contains('\n'), "{message}");
 }

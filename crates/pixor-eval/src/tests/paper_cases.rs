@@ -4,7 +4,7 @@ use super::*;
 use crate::{evaluate_paper, RangeResult, Roi};
 
 fn results(frames: &[Frame]) -> Vec<RangeResult> {
-    evaluate_paper(frames, &Roi::PAPER)
+    evaluate_paper(frames, &Roi::PAPER).unwrap()
 }
 
 /// AP of the 0-30 m bin at `iou`.
@@ -168,7 +168,7 @@ fn detections_outside_the_image_are_dropped_cars_outside_the_roi_ignored() {
         x: [0.0, 70.0],
         y: [-5.0, 5.0],
     };
-    let ranges = evaluate_paper(&frames, &narrow);
+    let ranges = evaluate_paper(&frames, &narrow).unwrap();
     assert_eq!(ranges[0].ground_truth, 1);
     assert_close(ranges[0].ap_at(0.7).unwrap(), 1.0, "car outside the ROI");
 }

@@ -12,7 +12,7 @@ fn plot_decodes_with_and_without_text() {
         detection(&lidar_box(15.0, 6.0, 0.0), 0.8),
         on(&gts[2], 0.7),
     ];
-    let ranges = evaluate_paper(&[frame(gts, predictions)], &Roi::PAPER);
+    let ranges = evaluate_paper(&[frame(gts, predictions)], &Roi::PAPER).unwrap();
     for font in [None, find_font()] {
         let png = plot_pr_curves(&ranges, (640, 480), font).unwrap();
         let image = image::load_from_memory_with_format(&png, image::ImageFormat::Png)

@@ -27,21 +27,7 @@ impl Failure {
     }
 }
 
-/// The error and its causes joined by `: `, leaving out a cause whose text the line already
-/// holds (some errors print their source in their own message too).
-pub fn one_line(error: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in error.chain() {
-        let text = cause.to_string();
-        if !line.contains(&text) {
-            if !line.is_empty() {
-                line.push_str(": ");
-            }
-            line.push_str(&text);
-        }
-    }
-    line
-}
+pub use crate::error_line::one_line;
 
 /// What a batch did, frame by frame, in the order it ran them.
 pub struct Outcome<'a> {
