@@ -1,6 +1,8 @@
 //! Decoding the network's maps into scored oriented boxes, as the model's config says.
 
-use pixor_config::{CellAnchor, DetectorConfig, REG_CHANNELS};
+use pixor_config::{DetectorConfig, REG_CHANNELS};
+
+use crate::output_map::OutputMap;
 use pixor_geometry::BevBox;
 
 /// A box read off one output cell.
@@ -15,48 +17,29 @@ pub struct Candidate {
 /// The decoding constants of a model, computed once.
 #[derive(Debug, Clone)]
 pub struct Decoder {
-    height: usize,
-    width: usize,
-    /// Reference point of cell (0, 0) and the output cell size, metres.
-    origin: [f64; 2],
-    cell_size: f64,
-    mean: [f64; REG_CHANNELS],
-    std: [f64; REG_CHANNELS],
+    map: OutputMap,
     top_k: usize,
 }
 
 impl Decoder {
     pub fn new(config: &DetectorConfig) -> Self {
-        let (height, width) = config.output_hw();
-        let cell_size = config.resolution.xy as f64 * config.output_stride as f64;
-        let offset = match config.cell_anchor {
-            CellAnchor::Center => 0.5 * cell_size,
-            CellAnchor::Corner => 0.0,
-        };
-        Decoder {
-            height,
-            width,
-            origin: [config.roi.x[0] as f64 + offset, config.roi.y[0] as f64 + offset],
-            cell_size,
-            mean: config.target_mean.map(f64::from),
-            std: config.target_std.map(f64::from),
-            top_k: config.pre_nms_top_k,
-        }
+        Decoder { map: OutputMap::new(config), top_k: config.pre_nms_top_k }
     }
 
     pub fn cells(&self) -> usize {
-        self.height * self.width
+        self.map.height * self.map.width
     }
 
     /// The box of output cell `cell` from its six regression values:
     /// de-normalize (v·std + mean), θ = atan2(sin, cos), centre = the cell's reference
     /// point + (dx, dy), w and l = exp. Computed in f64.
     pub fn decode_cell(&self, cell: usize, reg: [f32; REG_CHANNELS]) -> BevBox {
-        let v: [f64; REG_CHANNELS] = std::array::from_fn(|i| reg[i] as f64 * self.std[i] + self.mean[i]);
-        let (row, col) = (cell / self.width, cell % self.width);
+        let v: [f64; REG_CHANNELS] = std::array::from_fn(|i| reg[i] as f64 * self.map.std[i] + self.map.mean[i]);
+        let (row, col) = (cell / self.map.width, cell % self.map.width);
+        let [ref_x, ref_y] = self.map.cell_reference(row, col);
         BevBox {
-            x: self.origin[0] + col as f64 * self.cell_size + v[2],
-            y: self.origin[1] + row as f64 * self.cell_size + v[3],
+            x: ref_x + v[2],
+            y: ref_y + v[3],
             yaw: v[1].atan2(v[0]),
             w: v[4].exp(),
             l: v[5].exp(),
@@ -90,29 +73,36 @@ impl Decoder {
     }
 }
 
+/// The unit tests' 2 × 3 output grid of 0.4 m cells over x ∈ [0, 1.2), y ∈ [−0.4, 0.4)
+/// (the decoder's and the encoder's tests use the same cells).
+#[cfg(test)]
+pub(crate) fn tiny_test_config(anchor: pixor_config::CellAnchor) -> DetectorConfig {
+    use pixor_config::{ChannelLayout, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION};
+    DetectorConfig {
+        format_version: FORMAT_VERSION,
+        profile: "tiny".into(),
+        roi: Roi { x: [0.0, 1.2], y: [-0.4, 0.4], z: [-2.5, 1.0] },
+        resolution: Resolution { xy: 0.1, z: 0.1 },
+        channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.names(),
+        input_shape: [1, 36, 8, 12],
+        output_stride: 4,
+        target_mean: [0.0, 0.0, 0.0, 0.0, 1.0, 2.0],
+        target_std: [1.0, 1.0, 2.0, 2.0, 0.5, 0.5],
+        cell_anchor: anchor,
+        yaw_convention: YawConvention::LidarCcwFromX,
+        score_threshold: 0.5,
+        nms_iou: 0.1,
+        pre_nms_top_k: 2,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pixor_config::{ChannelLayout, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION};
+    use pixor_config::CellAnchor;
 
-    /// A 2 × 3 output grid of 0.4 m cells over x ∈ [0, 1.2), y ∈ [−0.4, 0.4).
     fn config(anchor: CellAnchor) -> DetectorConfig {
-        DetectorConfig {
-            format_version: FORMAT_VERSION,
-            profile: "tiny".into(),
-            roi: Roi { x: [0.0, 1.2], y: [-0.4, 0.4], z: [-2.5, 1.0] },
-            resolution: Resolution { xy: 0.1, z: 0.1 },
-            channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.names(),
-            input_shape: [1, 36, 8, 12],
-            output_stride: 4,
-            target_mean: [0.0, 0.0, 0.0, 0.0, 1.0, 2.0],
-            target_std: [1.0, 1.0, 2.0, 2.0, 0.5, 0.5],
-            cell_anchor: anchor,
-            yaw_convention: YawConvention::LidarCcwFromX,
-            score_threshold: 0.5,
-            nms_iou: 0.1,
-            pre_nms_top_k: 2,
-        }
+        tiny_test_config(anchor)
     }
 
     #[test]

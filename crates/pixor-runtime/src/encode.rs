@@ -12,7 +12,8 @@
 //! round trip is exact up to that last rounding (well under a micrometre and a
 //! microradian for KITTI-sized boxes and normalizations).
 
-use pixor_config::{CellAnchor, DetectorConfig, REG_CHANNELS};
+use pixor_config::{DetectorConfig, REG_CHANNELS};
+use crate::output_map::OutputMap;
 use pixor_geometry::BevBox;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -25,53 +26,34 @@ pub enum EncodeError {
     Overflow(BevBox),
 }
 
-/// The encoding constants of a model, computed once from its config: the same
-/// quantities, by the same formulas, as [`crate::decode::Decoder`] uses.
+/// The encoding constants of a model: the same output map (cell reference points and
+/// normalization) that [`crate::decode::Decoder`] reads, computed once from the config.
 #[derive(Debug, Clone)]
 pub struct Encoder {
-    height: usize,
-    width: usize,
-    /// Reference point of cell (0, 0) and the output cell size, metres.
-    origin: [f64; 2],
-    cell_size: f64,
-    mean: [f64; REG_CHANNELS],
-    std: [f64; REG_CHANNELS],
+    map: OutputMap,
 }
 
 impl Encoder {
     /// The encoder for `config`, which should be valid ([`DetectorConfig::validate`]):
     /// a zero `target_std` would make every target infinite ([`EncodeError::Overflow`]).
     pub fn new(config: &DetectorConfig) -> Self {
-        let (height, width) = config.output_hw();
-        let cell_size = config.resolution.xy as f64 * config.output_stride as f64;
-        let offset = match config.cell_anchor {
-            CellAnchor::Center => 0.5 * cell_size,
-            CellAnchor::Corner => 0.0,
-        };
-        Encoder {
-            height,
-            width,
-            origin: [config.roi.x[0] as f64 + offset, config.roi.y[0] as f64 + offset],
-            cell_size,
-            mean: config.target_mean.map(f64::from),
-            std: config.target_std.map(f64::from),
-        }
+        Encoder { map: OutputMap::new(config) }
     }
 
     /// The output map's size, (rows, columns).
     pub fn output_hw(&self) -> (usize, usize) {
-        (self.height, self.width)
+        (self.map.height, self.map.width)
     }
 
     /// The cell index [`Decoder::decode_cell`](crate::decode::Decoder::decode_cell)
     /// takes for (row, col): row × width + column.
     pub fn cell_index(&self, row: usize, col: usize) -> usize {
-        row * self.width + col
+        row * self.map.width + col
     }
 
     /// The point (x, y) in metres that cell (row, col)'s offsets are measured from.
     pub fn cell_reference(&self, row: usize, col: usize) -> [f64; 2] {
-        [self.origin[0] + col as f64 * self.cell_size, self.origin[1] + row as f64 * self.cell_size]
+        self.map.cell_reference(row, col)
     }
 
     /// The six normalized regression targets that make cell (row, col) decode to `bbox`.
@@ -80,8 +62,8 @@ impl Encoder {
     /// decides which cells are positive, e.g. from [`Self::cells_covered`]). The yaw is
     /// encoded by its cosine and sine, so θ and θ + 2π give the same targets.
     pub fn encode(&self, bbox: &BevBox, row: usize, col: usize) -> Result<[f32; REG_CHANNELS], EncodeError> {
-        if row >= self.height || col >= self.width {
-            return Err(EncodeError::CellOutsideMap { row, col, height: self.height, width: self.width });
+        if row >= self.map.height || col >= self.map.width {
+            return Err(EncodeError::CellOutsideMap { row, col, height: self.map.height, width: self.map.width });
         }
         let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l].iter().all(|v| v.is_finite());
         if !(finite && bbox.w > 0.0 && bbox.l > 0.0) {
@@ -90,7 +72,7 @@ impl Encoder {
         let [ref_x, ref_y] = self.cell_reference(row, col);
         let (sin, cos) = bbox.yaw.sin_cos();
         let values = [cos, sin, bbox.x - ref_x, bbox.y - ref_y, bbox.w.ln(), bbox.l.ln()];
-        let targets: [f32; REG_CHANNELS] = std::array::from_fn(|i| ((values[i] - self.mean[i]) / self.std[i]) as f32);
+        let targets: [f32; REG_CHANNELS] = std::array::from_fn(|i| ((values[i] - self.map.mean[i]) / self.map.std[i]) as f32);
         if targets.iter().all(|t| t.is_finite()) {
             Ok(targets)
         } else {
@@ -117,13 +99,13 @@ impl Encoder {
         let reach = bbox.circumradius();
         let candidates = |centre: f64, origin: f64, cells: usize| {
             let clamp = |k: f64| k.clamp(0.0, cells as f64) as usize;
-            let first = ((centre - reach - origin) / self.cell_size).floor();
-            let last = ((centre + reach - origin) / self.cell_size).ceil();
+            let first = ((centre - reach - origin) / self.map.cell_size).floor();
+            let last = ((centre + reach - origin) / self.map.cell_size).ceil();
             clamp(first)..clamp(last + 1.0)
         };
         let mut cells = Vec::new();
-        for row in candidates(bbox.y, self.origin[1], self.height) {
-            for col in candidates(bbox.x, self.origin[0], self.width) {
+        for row in candidates(bbox.y, self.map.origin[1], self.map.height) {
+            for col in candidates(bbox.x, self.map.origin[0], self.map.width) {
                 if inside(self.cell_reference(row, col)) {
                     cells.push((row, col));
                 }
@@ -136,26 +118,11 @@ impl Encoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pixor_config::{ChannelLayout, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION};
+    use pixor_config::CellAnchor;
 
     /// The decoder tests' 2 × 3 map of 0.4 m cells over x ∈ [0, 1.2), y ∈ [−0.4, 0.4).
     fn config(anchor: CellAnchor) -> DetectorConfig {
-        DetectorConfig {
-            format_version: FORMAT_VERSION,
-            profile: "tiny".into(),
-            roi: Roi { x: [0.0, 1.2], y: [-0.4, 0.4], z: [-2.5, 1.0] },
-            resolution: Resolution { xy: 0.1, z: 0.1 },
-            channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.names(),
-            input_shape: [1, 36, 8, 12],
-            output_stride: 4,
-            target_mean: [0.0, 0.0, 0.0, 0.0, 1.0, 2.0],
-            target_std: [1.0, 1.0, 2.0, 2.0, 0.5, 0.5],
-            cell_anchor: anchor,
-            yaw_convention: YawConvention::LidarCcwFromX,
-            score_threshold: 0.5,
-            nms_iou: 0.1,
-            pre_nms_top_k: 2,
-        }
+        crate::decode::tiny_test_config(anchor)
     }
 
     #[test]

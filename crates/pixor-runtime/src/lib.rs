@@ -20,6 +20,7 @@ pub mod encode;
 pub mod detector;
 pub mod model;
 pub mod network;
+mod output_map;
 #[cfg(feature = "ort")]
 pub mod onnxruntime;
 pub mod sparse_stem;

@@ -6,10 +6,10 @@
 
 use std::f64::consts::PI;
 
-use pixor_config::{
-    axis_cells, CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION,
-    REG_CHANNELS,
-};
+mod common;
+
+use common::test_config;
+use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi, REG_CHANNELS};
 use pixor_geometry::BevBox;
 use pixor_runtime::encode::Encoder;
 use proptest::strategy::{Strategy, ValueTree};
@@ -25,28 +25,9 @@ const PH_MEAN: [f32; REG_CHANNELS] = [0.008, 0.001, 0.202, 0.2, 0.43, 1.368];
 const PH_STD: [f32; REG_CHANNELS] = [0.866, 0.5, 0.954, 0.668, 0.09, 0.111];
 
 fn config(anchor: CellAnchor, xy: f32, normalized: bool) -> DetectorConfig {
-    let resolution = Resolution { xy, z: 0.1 };
-    let layout = ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Channels };
-    let (nx, ny) = (axis_cells(ROI.x, resolution.xy), axis_cells(ROI.y, resolution.xy));
+    let config = test_config(ROI, Resolution { xy, z: 0.1 }, 35, OutOfRange::Channels, anchor);
     let (target_mean, target_std) = if normalized { (PH_MEAN, PH_STD) } else { ([0.0; 6], [1.0; 6]) };
-    let config = DetectorConfig {
-        format_version: FORMAT_VERSION,
-        profile: "encode-reference".into(),
-        roi: ROI,
-        resolution,
-        channels: layout.names(),
-        input_shape: [1, layout.channel_count(), ny, nx],
-        output_stride: 4,
-        target_mean,
-        target_std,
-        cell_anchor: anchor,
-        yaw_convention: YawConvention::LidarCcwFromX,
-        score_threshold: 0.5,
-        nms_iou: 0.1,
-        pre_nms_top_k: 100,
-    };
-    config.validate().expect("the test config is valid");
-    config
+    DetectorConfig { target_mean, target_std, ..config }
 }
 
 /// Boxes anywhere in the ROI and a little past it, any heading, pedestrian to truck.

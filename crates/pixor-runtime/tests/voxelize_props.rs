@@ -10,10 +10,10 @@
 
 use std::collections::HashSet;
 
-use pixor_config::{
-    axis_cells, cell_index, CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention,
-    FORMAT_VERSION,
-};
+mod common;
+
+use common::test_config;
+use pixor_config::{axis_cells, cell_index, CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
 use pixor_runtime::voxelize::{voxelize_naive, VoxelStats, VoxelizeError, Voxelizer};
 use proptest::prelude::*;
 
@@ -33,29 +33,11 @@ const MAX_FRAMES: usize = 6;
 /// The paper's layout (below/above channels, centre anchor) or philip-huang's (points
 /// outside the heights dropped, corner anchor) on the small ROI.
 fn config(out_of_range: OutOfRange) -> DetectorConfig {
-    let layout = ChannelLayout { height_slices: SLICES, out_of_range };
-    let (nx, ny) = (axis_cells(ROI.x, RESOLUTION.xy), axis_cells(ROI.y, RESOLUTION.xy));
-    let config = DetectorConfig {
-        format_version: FORMAT_VERSION,
-        profile: "voxelize-props".into(),
-        roi: ROI,
-        resolution: RESOLUTION,
-        channels: layout.names(),
-        input_shape: [1, layout.channel_count(), ny, nx],
-        output_stride: 4,
-        target_mean: [0.0; 6],
-        target_std: [1.0; 6],
-        cell_anchor: match out_of_range {
-            OutOfRange::Channels => CellAnchor::Center,
-            OutOfRange::Drop => CellAnchor::Corner,
-        },
-        yaw_convention: YawConvention::LidarCcwFromX,
-        score_threshold: 0.5,
-        nms_iou: 0.1,
-        pre_nms_top_k: 100,
+    let anchor = match out_of_range {
+        OutOfRange::Channels => CellAnchor::Center,
+        OutOfRange::Drop => CellAnchor::Corner,
     };
-    config.validate().expect("the test config is valid");
-    config
+    DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, RESOLUTION, SLICES, out_of_range, anchor) }
 }
 
 /// The next float towards −∞ (`f32::next_down`, stable only from Rust 1.86).

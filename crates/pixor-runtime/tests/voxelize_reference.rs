@@ -2,6 +2,7 @@
 //! shared KITTI sweep and on crafted boundary clouds, for both channel layouts; and the
 //! reused fast voxelizer against the naive one on a sequence of random clouds.
 
+mod common;
 #[path = "voxelize_reference/support.rs"]
 mod support;
 

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use ndarray_npy::npy::header::Header;
 use ndarray_npy::ReadableElement;
 use pixor_config::{
-    CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION,
+    CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi,
 };
 use pixor_runtime::voxelize::VoxelStats;
 
@@ -17,34 +17,8 @@ const MAX_DIFFERING_ELEMENTS: usize = 0;
 /// Differing cells listed in a failure message.
 const DIFFERENCES_SHOWN: usize = 12;
 
-pub fn config(
-    roi: Roi,
-    resolution: Resolution,
-    slices: usize,
-    out_of_range: OutOfRange,
-    anchor: CellAnchor,
-) -> DetectorConfig {
-    let layout = ChannelLayout { height_slices: slices, out_of_range };
-    let nx = pixor_config::axis_cells(roi.x, resolution.xy);
-    let ny = pixor_config::axis_cells(roi.y, resolution.xy);
-    let config = DetectorConfig {
-        format_version: FORMAT_VERSION,
-        profile: "voxelize-test".into(),
-        roi,
-        resolution,
-        channels: layout.names(),
-        input_shape: [1, layout.channel_count(), ny, nx],
-        output_stride: 4,
-        target_mean: [0.0; 6],
-        target_std: [1.0; 6],
-        cell_anchor: anchor,
-        yaw_convention: YawConvention::LidarCcwFromX,
-        score_threshold: 0.5,
-        nms_iou: 0.1,
-        pre_nms_top_k: 1000,
-    };
-    config.validate().expect("test config is valid");
-    config
+pub fn config(roi: Roi, resolution: Resolution, slices: usize, out_of_range: OutOfRange, anchor: CellAnchor) -> DetectorConfig {
+    crate::common::test_config(roi, resolution, slices, out_of_range, anchor)
 }
 
 pub const KITTI_ROI: Roi = Roi { x: [0.0, 70.0], y: [-40.0, 40.0], z: [-2.5, 1.0] };
