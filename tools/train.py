@@ -48,7 +48,8 @@ def parse_args():
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=1e-4)
     p.add_argument("--seed", type=int, default=0, help="initialization and sampling seed")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=2, help="CPU threads of torch")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, ...")
     p.add_argument("--ignore-scale", type=float, default=1.2, help="ignore band: box scaled by this, minus the box")
     p.add_argument("--rotate-degrees", type=float, default=5.0)
     p.add_argument("--stats-frames", type=int, default=200, help="frames the target mean/std are computed on")
@@ -118,7 +119,8 @@ def main():
     maker.encoder.mean = np.array(stats["target_mean"])
     maker.encoder.std = np.array(stats["target_std"])
 
-    module = graph.module.to(memory_format=torch.channels_last)
+    device = torch.device(args.device)
+    module = graph.module.to(device=device, memory_format=torch.channels_last)
     optimizer = torch.optim.AdamW(module.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     start = 0
     if args.resume and ckpt_path.exists():
@@ -143,7 +145,7 @@ def main():
         lr = learning_rate(args, step)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        bev, score, valid, reg_target, positive = batch(args, maker, frame_list, step)
+        bev, score, valid, reg_target, positive = (t.to(device) for t in batch(args, maker, frame_list, step))
         cls, reg = module(bev)
         loss, cls_loss, geo_loss = pixor_loss(cls, reg, score, valid, reg_target, positive)
         if not torch.isfinite(loss):

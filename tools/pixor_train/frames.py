@@ -45,10 +45,13 @@ class Scene:
 
 
 def read_image_sizes(root):
+    """Image 2 sizes by frame from image_2_sizes.csv; empty (so 1242 x 375) without one."""
     sizes = {}
     path = Path(root) / "image_2_sizes.csv"
+    if not path.exists():
+        return sizes
     for line in path.read_text().splitlines()[1:]:
-        frame, width, height = line.split(",")
+        frame, width, height = line.split(",")[:3]
         sizes[frame] = (int(width), int(height))
     return sizes
 

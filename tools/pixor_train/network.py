@@ -63,7 +63,7 @@ class TrainableGraph:
 
     def onnx_state(self):
         state = self.module.state_dict()
-        return {name: state[key].detach().to(torch.float32).contiguous() for key, name in self.names.items()}
+        return {name: state[key].detach().to("cpu", torch.float32).contiguous() for key, name in self.names.items()}
 
     def save_weights(self, path, target_mean, target_std):
         metadata = {META_TARGET_MEAN: json.dumps([float(v) for v in target_mean]),

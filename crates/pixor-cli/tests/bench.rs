@@ -86,20 +86,7 @@ fn both_backends_side_by_side_with_ratio_and_json() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("bench.json");
     let bin = frame("000002");
-    let o = pixor(&[
-        OsStr::new("bench"),
-        "--model".as_ref(),
-        tiny_model().as_os_str(),
-        "--ort-lib".as_ref(),
-        ort.as_os_str(),
-        "--runs".as_ref(),
-        "3".as_ref(),
-        "--warmup".as_ref(),
-        "1".as_ref(),
-        "--json".as_ref(),
-        json.as_os_str(),
-        bin.as_os_str(),
-    ]);
+    let o = bench(&["--ort-lib", ort.to_str().unwrap(), "--runs", "3", "--warmup", "1"], Some(&json), &[&bin]);
     let out = stdout(&o);
     let header = out
         .lines()
@@ -143,21 +130,7 @@ fn tract_alone_counts_runs_times_frames_and_needs_no_onnxruntime() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("out.json");
     let (a, b) = (frame("000000"), frame("000001"));
-    let o = pixor(&[
-        OsStr::new("bench"),
-        "--model".as_ref(),
-        tiny_model().as_os_str(),
-        "--backend".as_ref(),
-        "tract".as_ref(),
-        "--threads".as_ref(),
-        "2".as_ref(),
-        "--runs".as_ref(),
-        "2".as_ref(),
-        "--json".as_ref(),
-        json.as_os_str(),
-        a.as_os_str(),
-        b.as_os_str(),
-    ]);
+    let o = bench(&["--backend", "tract", "--threads", "2", "--runs", "2"], Some(&json), &[&a, &b]);
     let out = stdout(&o);
     for line in stage_lines(&out) {
         assert_eq!(line.matches('[').count(), 1, "{line}");
@@ -181,6 +154,18 @@ fn one_line_error(o: &Output, needles: &[&str]) {
     for n in needles {
         assert!(err.contains(n), "{n:?} not in {err}");
     }
+}
+
+/// `pixor bench --model <the tiny golden model> OPTIONS [--json JSON] INPUT...`.
+fn bench(options: &[&str], json: Option<&Path>, inputs: &[&Path]) -> Output {
+    let model = tiny_model();
+    let mut args: Vec<&OsStr> = vec!["bench".as_ref(), "--model".as_ref(), model.as_os_str()];
+    args.extend(options.iter().map(OsStr::new));
+    if let Some(json) = json {
+        args.extend([OsStr::new("--json"), json.as_os_str()]);
+    }
+    args.extend(inputs.iter().map(|p| p.as_os_str()));
+    pixor(&args)
 }
 
 fn bench_tract(model: &Path, inputs: &[&Path]) -> Output {
@@ -226,40 +211,17 @@ fn a_bad_model_is_named() {
 #[test]
 fn onnxruntime_without_a_library_and_an_unwritable_json_are_refused() {
     let bin = frame("000000");
-    let o = pixor(&[
-        OsStr::new("bench"),
-        "--model".as_ref(),
-        tiny_model().as_os_str(),
-        bin.as_os_str(),
-    ]);
+    let o = bench(&[], None, &[&bin]);
     one_line_error(&o, &["--ort-lib", "ORT_DYLIB_PATH"]);
     let json = Path::new("/nonexistent-dir/bench.json");
-    let o = pixor(&[
-        OsStr::new("bench"),
-        "--model".as_ref(),
-        tiny_model().as_os_str(),
-        "--backend".as_ref(),
-        "tract".as_ref(),
-        "--runs".as_ref(),
-        "1".as_ref(),
-        "--json".as_ref(),
-        json.as_os_str(),
-        bin.as_os_str(),
-    ]);
+    let o = bench(&["--backend", "tract", "--runs", "1"], Some(json), &[&bin]);
     one_line_error(&o, &["/nonexistent-dir/bench.json"]);
 }
 
 #[test]
 fn zero_runs_is_a_usage_error() {
     let bin = frame("000000");
-    let o = pixor(&[
-        OsStr::new("bench"),
-        "--model".as_ref(),
-        tiny_model().as_os_str(),
-        "--runs".as_ref(),
-        "0".as_ref(),
-        bin.as_os_str(),
-    ]);
+    let o = bench(&["--runs", "0"], None, &[&bin]);
     assert_eq!(
         o.status.code(),
         Some(2),

@@ -105,6 +105,16 @@ fn pixor<S: AsRef<OsStr>>(dir: &Path, args: &[S]) -> Measured {
     }
 }
 
+/// `pixor detect --model MODEL [--out OUT] INPUT...` run in `dir`, measured.
+fn detect(dir: &Path, model: &Path, out: Option<&Path>, inputs: &[&Path]) -> Measured {
+    let mut args = vec![OsStr::new("detect"), "--model".as_ref(), model.as_os_str()];
+    if let Some(out) = out {
+        args.extend([OsStr::new("--out"), out.as_os_str()]);
+    }
+    args.extend(inputs.iter().map(|p| p.as_os_str()));
+    pixor(dir, &args)
+}
+
 fn golden_model() -> PathBuf {
     pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")
 }
@@ -145,17 +155,7 @@ fn ten_million_points_are_detected_in_bounded_memory() {
     std::fs::write(&bin, &bytes).unwrap();
     drop(bytes);
     let out = dir.path().join("out");
-    let run = pixor(
-        dir.path(),
-        &[
-            OsStr::new("detect"),
-            "--model".as_ref(),
-            golden_model().as_os_str(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            bin.as_os_str(),
-        ],
-    );
+    let run = detect(dir.path(), &golden_model(), Some(&out), &[&bin]);
     run.assert_clean("10M points");
     assert!(run.success, "10M points: failed:\n{}", run.stderr);
     let detections: serde_json::Value =
@@ -214,7 +214,7 @@ fn a_config_claiming_an_absurd_grid_is_refused_naming_the_model() {
         },
         None,
     );
-    let run = pixor(dir.path(), &[OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), bin.as_os_str()]);
+    let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("absurd grid", &model, &["cells along x"]);
     assert!(run.peak_rss < 256 * MIB, "absurd grid: peak RSS {} MiB before refusing", run.peak_rss / MIB);
 }
@@ -241,7 +241,7 @@ fn a_grid_within_the_config_limits_but_beyond_memory_fails_cleanly() {
         &[OsStr::new("export"), "--config".as_ref(), toml.as_os_str(), "--seed".as_ref(), "1".as_ref(), "--out".as_ref(), model.as_os_str()],
     );
     assert!(export.success, "exporting the 2^31-float profile: {}", export.stderr);
-    let run = pixor(dir.path(), &[OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), bin.as_os_str()]);
+    let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("2^31-float grid", &model, &["allocate"]);
 }
 
@@ -263,7 +263,7 @@ fn a_large_grid_on_a_graph_that_cannot_take_it_is_refused_before_allocating_the_
         },
         Some([[1, 2, side, side], [1, 1, side / 4, side / 4], [1, 6, side / 4, side / 4]]),
     );
-    let run = pixor(dir.path(), &[OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), bin.as_os_str()]);
+    let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("graph refusing the grid", &model, &["tract"]);
     assert!(run.peak_rss < 512 * MIB, "peak RSS {} MiB to refuse the model", run.peak_rss / MIB);
 }
@@ -357,18 +357,7 @@ fn a_cut_bin_is_a_one_line_error_and_an_empty_bin_an_empty_sweep() {
     std::fs::write(&cut, [0u8; 33]).unwrap();
     std::fs::write(&empty, b"").unwrap();
     let out = dir.path().join("out");
-    let run = pixor(
-        dir.path(),
-        &[
-            OsStr::new("detect"),
-            "--model".as_ref(),
-            golden_model().as_os_str(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            cut.as_os_str(),
-            empty.as_os_str(),
-        ],
-    );
+    let run = detect(dir.path(), &golden_model(), Some(&out), &[&cut, &empty]);
     run.assert_one_line_error("33-byte .bin", &cut, &["33 bytes"]);
     assert!(run.stderr.contains("1 of 2 frame(s) failed"), "{}", run.stderr);
     assert!(!out.join("cut.json").exists(), "a frame that failed left an output");
