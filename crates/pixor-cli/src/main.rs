@@ -2,6 +2,7 @@
 //! arguments, validates them and calls the library crates.
 
 mod cmd;
+mod default_model;
 
 mod error_line;
 

@@ -26,9 +26,10 @@ pub enum Format {
 
 #[derive(clap::Args)]
 pub struct DetectArgs {
-    /// Model written by `pixor export`.
+    /// Model written by `pixor export`; without it, the built-in default
+    /// (models/pixor-sim.onnx, trained on simulated scenes).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// Velodyne `.bin` files, or folders of them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -181,7 +182,10 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         backend: args.ort.select(args.backend)?,
         plain_graph: args.plain_graph,
     };
-    let detector = Detector::load(&args.model, &options)?;
+    let detector = match &args.model {
+        Some(path) => Detector::load(path, &options)?,
+        None => Detector::from_bytes(crate::default_model::BYTES, Path::new(crate::default_model::NAME), &options)?,
+    };
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
     }
