@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from pixor_train import checkpoint, frames
+from pixor_train import checkpoint, export_check, frames
 from pixor_train.losses import pixor_loss
 from pixor_train.network import TrainableGraph
 
@@ -161,6 +161,9 @@ def main():
     module.eval()
     run_pixor(args, "export", "--config", args.profile, "--weights", str(out / "weights.safetensors"),
               "--out", str(out / "model.onnx"))
+    first_frame = Path(args.data) / "velodyne" / f"{frame_list[0][0]}.bin"
+    if not export_check.check(args.pixor, out / "model.onnx", module.to("cpu"), first_frame):
+        raise SystemExit("train: the exported model does not compute what the trained module computes")
     print(f"trained {args.steps - start} steps in {(time.time() - started) / 3600:.2f} h; wrote {out / 'model.onnx'}")
 
 
