@@ -40,12 +40,13 @@ class Encoder:
                        float(np.float32(config["roi"]["y"][0])) + offset)
         self.mean = np.array(config["target_mean"], dtype=np.float32).astype(np.float64)
         self.std = np.array(config["target_std"], dtype=np.float32).astype(np.float64)
-
-    def reference_points(self):
-        """(H, W) arrays of every cell's reference x and y, metres."""
         cols = self.origin[0] + np.arange(self.width, dtype=np.float64) * self.cell_size
         rows = self.origin[1] + np.arange(self.height, dtype=np.float64) * self.cell_size
-        return np.meshgrid(cols, rows)
+        self._reference = np.meshgrid(cols, rows)
+
+    def reference_points(self):
+        """(H, W) arrays of every cell's reference x and y, metres (computed once)."""
+        return self._reference
 
     def raw_values(self, box, ref_x, ref_y):
         """The six unnormalized targets of `box` at reference points ref_x, ref_y."""
