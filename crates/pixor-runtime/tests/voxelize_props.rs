@@ -264,7 +264,25 @@ fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], naive: &[f32])
 }
 
 fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), TestCaseError> {
-    let config = config(out_of_range);
+    check_config_sequence(&config(out_of_range), frames)
+}
+
+/// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask
+/// takes two words.
+const FINE_SLICES: usize = 112;
+const FINE_Z: Resolution = Resolution { xy: 0.1, z: 0.031_25 };
+
+/// As [`check_sequence`], with a voxelizer made in a pool of `threads` threads (so with
+/// that many bands of rows, at most one a row) and `FINE_SLICES` height slices.
+fn check_bands_sequence(threads: usize, frames: &[Frame]) -> Result<(), TestCaseError> {
+    let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, FINE_Z, FINE_SLICES, OutOfRange::Channels, CellAnchor::Center) };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| check_config_sequence(&config, frames))
+}
+
+fn check_config_sequence(config: &DetectorConfig, frames: &[Frame]) -> Result<(), TestCaseError> {
+    let out_of_range = config.layout().unwrap().out_of_range;
+    let config = config.clone();
     let mut voxelizer = Voxelizer::new(&config).unwrap();
     let mut bev = vec![0.0f32; voxelizer.tensor_len()];
     for (k, frame) in frames.iter().enumerate() {
@@ -299,6 +317,14 @@ proptest! {
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
     ) {
         check_sequence(OutOfRange::Drop, &frames)?;
+    }
+
+    #[test]
+    fn any_number_of_bands_and_two_word_channel_masks_match_the_naive_one(
+        threads in prop::sample::select(vec![1usize, 3, 7, 64]),
+        frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+    ) {
+        check_bands_sequence(threads, &frames)?;
     }
 }
 

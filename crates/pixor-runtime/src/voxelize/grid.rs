@@ -26,7 +26,7 @@ pub(super) enum PointCode {
     /// The point marks `slot`'s plane and counts in the mean of `cell` (= row * W + x index).
     /// Slots `0..slices` are height slices; `slices` and `slices + 1` are the below and
     /// above channels of [`OutOfRange::Channels`].
-    Kept { row: u32, cell: u32, slot: u32 },
+    Kept { cell: u32, slot: u32 },
     /// Some value of the point, reflectance included, is NaN or infinite.
     NonFinite,
     /// Finite, but its x or y index is outside the grid.
@@ -104,7 +104,6 @@ impl Grid {
             self.slices + 1
         };
         // In range of u32: from_config bounds rows * columns, and slices by the config's limit.
-        let (row, ix) = (iy as usize, ix as usize);
-        PointCode::Kept { row: row as u32, cell: (row * self.columns + ix) as u32, slot: slot as u32 }
+        PointCode::Kept { cell: (iy as usize * self.columns + ix as usize) as u32, slot: slot as u32 }
     }
 }

@@ -20,32 +20,30 @@
 //!   dropped. The last channel is the mean reflectance of the column's kept points,
 //!   summed in f64 in file order, divided in f64 by their count, stored as f32.
 //!
-//! [`Voxelizer`] is the fast path: classification in parallel, a stable counting sort
-//! by row so that threads own row ranges of the reflectance plane (keeping each
-//! column's sum in file order), and one thread per flag plane. It keeps the previous
-//! frame's points to clear only the cells it wrote, so a reused tensor is never zeroed
-//! as a whole. [`voxelize_naive`] is a straightforward per-point second implementation.
+//! [`Voxelizer`] is the fast path: points classified in parallel chunks (SSE4.1 where
+//! the CPU has it) into a compact list of kept points; their columns found in one pass in
+//! file order (so each column's sum keeps that order); then flags and means written in
+//! parallel over groups of planes. It keeps the previous frame's columns to clear only
+//! the cells it wrote, so a reused tensor is never zeroed as a whole, and nothing is
+//! sorted. [`voxelize_naive`] is a straightforward per-point second implementation.
 //!
 //! [`OutOfRange::Channels`]: pixor_config::OutOfRange::Channels
 //! [`OutOfRange::Drop`]: pixor_config::OutOfRange::Drop
 
-mod buckets;
 mod classify;
+mod columns;
 mod grid;
 mod naive;
 
 use std::collections::TryReserveError;
 
 use pixor_config::{ConfigError, DetectorConfig};
-use rayon::prelude::*;
 
-use buckets::Buckets;
-use grid::{Grid, PointCode};
+use classify::{KeptPoint, CHUNK};
+use columns::Columns;
+use grid::Grid;
 
 pub use naive::voxelize_naive;
-
-/// Rows of the reflectance plane per rayon task.
-const ROWS_PER_TASK: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum VoxelizeError {
@@ -85,14 +83,10 @@ pub struct VoxelStats {
 #[derive(Debug)]
 pub struct Voxelizer {
     grid: Grid,
-    /// Per point of the current frame, where it goes.
-    codes: Vec<PointCode>,
-    current: Buckets,
-    /// What the last call wrote, cleared by the next.
-    previous: Buckets,
-    /// Per BEV cell, the running f64 reflectance sum and count; all zero between frames.
-    sums: Vec<f64>,
-    counts: Vec<u32>,
+    /// Per chunk of the current frame's points, its kept points at the front of its stretch.
+    kept: Vec<KeptPoint>,
+    kept_per_chunk: Vec<usize>,
+    columns: Columns,
 }
 
 fn allocation(what: &'static str, len: usize) -> impl FnOnce(TryReserveError) -> VoxelizeError {
@@ -110,17 +104,8 @@ impl Voxelizer {
     /// A voxelizer for `config`'s grid and channel layout ([`DetectorConfig::layout`]).
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
         let grid = Grid::from_config(config)?;
-        let tables = grid.rows + grid.flag_channels();
-        let buckets =
-            || Buckets::new(grid.rows, grid.flag_channels()).map_err(allocation("row and channel offsets", tables));
-        Ok(Voxelizer {
-            grid,
-            codes: Vec::new(),
-            current: buckets()?,
-            previous: buckets()?,
-            sums: zeroed(grid.cells(), "per-cell reflectance sums")?,
-            counts: zeroed(grid.cells(), "per-cell point counts")?,
-        })
+        let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column indices", grid.cells()))?;
+        Ok(Voxelizer { grid, kept: Vec::new(), kept_per_chunk: Vec::new(), columns })
     }
 
     /// Elements of the tensor, `C * H * W`.
@@ -148,20 +133,23 @@ impl Voxelizer {
             });
         }
         let n = points.len();
-        // Per-cell point counts are u32.
+        // Per-column point counts are u32.
         if u32::try_from(n).is_err() {
             return Err(VoxelizeError::TooManyPoints { points: n });
         }
-        self.codes.try_reserve(n.saturating_sub(self.codes.len())).map_err(allocation("point codes", n))?;
-        self.current.reserve(n).map_err(allocation("bucketed points", n))?;
+        let chunks = n.div_ceil(CHUNK);
+        self.kept.try_reserve(n.saturating_sub(self.kept.len())).map_err(allocation("kept points", n))?;
+        self.kept_per_chunk.try_reserve(chunks.saturating_sub(self.kept_per_chunk.len())).map_err(allocation("chunk counts", chunks))?;
+        self.columns.reserve(n).map_err(allocation("occupied columns", n))?;
 
         let grid = self.grid;
-        self.codes.clear();
-        self.codes.resize(n, PointCode::NonFinite);
-        let tally = classify::classify_all(&grid, &mut self.codes, points);
-        self.current.fill(&self.codes, points);
-        let occupied_columns = self.write(bev);
-        std::mem::swap(&mut self.current, &mut self.previous);
+        // Grown to the largest frame so far and never shrunk: a frame only overwrites.
+        if self.kept.len() < n {
+            self.kept.resize(n, KeptPoint::default());
+        }
+        self.kept_per_chunk.resize(chunks, 0);
+        let tally = classify::classify_all(&grid, points, &mut self.kept[..n], &mut self.kept_per_chunk);
+        let occupied_columns = self.columns.run(&self.kept[..n], &self.kept_per_chunk, bev, grid.cells());
 
         Ok(VoxelStats {
             points: n,
@@ -172,64 +160,9 @@ impl Voxelizer {
         })
     }
 
-    /// The BEV cells (`iy * W + ix`) the last call wrote a point into, row by row, a
-    /// cell once per point: every cell of the tensor that can be non-zero is among them.
+    /// The BEV cells (`iy * W + ix`) the last call wrote a point into, each once: every
+    /// cell of the tensor that can be non-zero is among them.
     pub fn last_point_cells(&self) -> impl Iterator<Item = u32> + '_ {
-        self.previous.rows(0..self.grid.rows).iter().map(|entry| entry.cell)
-    }
-
-    /// Clears `previous`'s cells and writes `current`'s; returns the occupied column count.
-    fn write(&mut self, bev: &mut [f32]) -> usize {
-        let Voxelizer { grid, current, previous, sums, counts, .. } = self;
-        let (cells, width) = (grid.cells(), grid.columns);
-        let (flag_planes, reflectance_plane) = bev.split_at_mut(grid.flag_channels() * cells);
-        let (current, previous) = (&*current, &*previous);
-        let write_flags = || {
-            flag_planes.par_chunks_mut(cells).enumerate().for_each(|(channel, plane)| {
-                for &cell in previous.channel(channel) {
-                    plane[cell as usize] = 0.0;
-                }
-                for &cell in current.channel(channel) {
-                    plane[cell as usize] = 1.0;
-                }
-            })
-        };
-        let block = ROWS_PER_TASK * width;
-        let write_means = || {
-            reflectance_plane
-                .par_chunks_mut(block)
-                .zip(sums.par_chunks_mut(block))
-                .zip(counts.par_chunks_mut(block))
-                .enumerate()
-                .map(|(task, ((plane, sums), counts))| {
-                    let first_row = task * ROWS_PER_TASK;
-                    let rows = first_row..first_row + plane.len() / width;
-                    let offset = first_row * width;
-                    for entry in previous.rows(rows.clone()) {
-                        plane[entry.cell as usize - offset] = 0.0;
-                    }
-                    let entries = current.rows(rows);
-                    for entry in entries {
-                        let local = entry.cell as usize - offset;
-                        sums[local] += f64::from(entry.reflectance);
-                        counts[local] += 1;
-                    }
-                    // Each cell's first entry writes its mean and resets the scratch for
-                    // the next frame; later entries of the cell then see a zero count.
-                    let mut occupied = 0;
-                    for entry in entries {
-                        let local = entry.cell as usize - offset;
-                        if counts[local] != 0 {
-                            plane[local] = (sums[local] / f64::from(counts[local])) as f32;
-                            sums[local] = 0.0;
-                            counts[local] = 0;
-                            occupied += 1;
-                        }
-                    }
-                    occupied
-                })
-                .sum::<usize>()
-        };
-        rayon::join(write_flags, write_means).1
+        self.columns.last_cells()
     }
 }
