@@ -25,7 +25,7 @@ const SLICES: usize = 35;
 /// Cell borders are drawn along ±this many metres beyond the ROI, uniform values too.
 const MARGIN: f32 = 1.0;
 /// Hand-picked points of a frame; a frame may add a bulk of uniform points on top, to
-/// span several of the voxelizer's parallel chunks (4096 points) and row tasks.
+/// span several of the voxelizer's parallel chunks (4096 points).
 const MAX_PICKED_POINTS: usize = 300;
 const BULK_SIZES: [usize; 3] = [0, 5000, 20_000];
 const MAX_FRAMES: usize = 6;
@@ -273,8 +273,8 @@ const FINE_SLICES: usize = 112;
 const FINE_Z: Resolution = Resolution { xy: 0.1, z: 0.031_25 };
 
 /// As [`check_sequence`], with a voxelizer made in a pool of `threads` threads (so with
-/// that many bands of rows, at most one a row) and `FINE_SLICES` height slices.
-fn check_bands_sequence(threads: usize, frames: &[Frame]) -> Result<(), TestCaseError> {
+/// that many groups of planes written in parallel) and `FINE_SLICES` height slices.
+fn check_threads_sequence(threads: usize, frames: &[Frame]) -> Result<(), TestCaseError> {
     let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, FINE_Z, FINE_SLICES, OutOfRange::Channels, CellAnchor::Center) };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| check_config_sequence(&config, frames))
@@ -320,11 +320,11 @@ proptest! {
     }
 
     #[test]
-    fn any_number_of_bands_and_two_word_channel_masks_match_the_naive_one(
+    fn any_thread_count_and_two_word_channel_masks_match_the_naive_one(
         threads in prop::sample::select(vec![1usize, 3, 7, 64]),
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
     ) {
-        check_bands_sequence(threads, &frames)?;
+        check_threads_sequence(threads, &frames)?;
     }
 }
 
