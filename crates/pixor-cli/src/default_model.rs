@@ -1,5 +1,6 @@
 //! The default detector built into the binary: `models/pixor-sim.onnx`, trained on simulated
-//! scenes (models/README.md), used when `pixor detect` is given no `--model`.
+//! scenes (models/README.md), used when `pixor detect`, `inspect`, `verify` or `bench` is
+//! given no model.
 //!
 //! Embedded rather than looked up beside the executable so that an installed `pixor` finds
 //! cars with nothing else on disk; at about 3 MB it costs little.
@@ -8,3 +9,20 @@
 pub const NAME: &str = "models/pixor-sim.onnx (built in)";
 
 pub const BYTES: &[u8] = include_bytes!("../../../models/pixor-sim.onnx");
+
+use std::path::Path;
+
+use pixor_runtime::{Detector, DetectorOptions, RuntimeError};
+
+/// The model of a command's `--model PATH`, or the built-in one when it was left out.
+pub fn load_detector(model: Option<&Path>, options: &DetectorOptions) -> Result<Detector, RuntimeError> {
+    match model {
+        Some(path) => Detector::load(path, options),
+        None => Detector::from_bytes(BYTES, Path::new(NAME), options),
+    }
+}
+
+/// How reports name that model.
+pub fn display_name(model: Option<&Path>) -> String {
+    model.map_or_else(|| NAME.to_string(), |p| p.display().to_string())
+}

@@ -1,4 +1,4 @@
-//! The default model: `pixor detect` without `--model` runs the committed
+//! The default model: `pixor detect` (and inspect, bench, verify) without `--model` runs the committed
 //! `models/pixor-sim.onnx` (built into the binary), which is small, carries trained target
 //! statistics, and finds cars on freshly simulated scenes of a seed training never saw.
 
@@ -98,4 +98,26 @@ fn detect_without_model_finds_cars_on_fresh_simulated_scenes() {
     let report: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let ap = report["ap_0.7"]["0-70"].as_f64().expect("AP over 0-70 m is defined");
     assert!(ap >= MIN_TEST_AP, "AP_0.7 over 0-70 m is {ap} on seed {TEST_SEED}: {report}");
+}
+
+/// The other commands that take a model fall back to the built-in one the same way.
+#[test]
+fn inspect_bench_and_verify_default_to_the_built_in_model() {
+    let model = committed_model();
+    assert_eq!(run_ok(&[os("inspect")]), run_ok(&[os("inspect"), model.as_os_str()]), "inspect");
+
+    let work = tempfile::tempdir().unwrap();
+    let frame = pixor_testkit::kitti_velodyne_files().into_iter().next().expect("a KITTI sweep in ../shared");
+    let bench = work.path().join("bench.json");
+    run_ok(&[os("bench"), os("--backend"), os("tract"), os("--runs"), os("1"), os("--warmup"), os("0"), os("--json"), bench.as_os_str(), frame.as_os_str()]);
+    let bench: Value = serde_json::from_str(&std::fs::read_to_string(&bench).unwrap()).unwrap();
+    assert_eq!(bench["model"], "models/pixor-sim.onnx (built in)", "{bench}");
+    assert!(bench["tract"]["network_ms"].as_f64().is_some_and(|ms| ms > 0.0), "{bench}");
+
+    let (Some(python), Some(ort)) = (pixor_testkit::python(), pixor_testkit::ort_library()) else { return };
+    let verify = work.path().join("verify.json");
+    run_ok(&[os("verify"), os("--python"), python.as_os_str(), os("--ort-lib"), ort.as_os_str(), os("--json"), verify.as_os_str(), frame.as_os_str()]);
+    let verify: Value = serde_json::from_str(&std::fs::read_to_string(&verify).unwrap()).unwrap();
+    assert_eq!(verify["model"], "models/pixor-sim.onnx (built in)", "{verify}");
+    assert_eq!(verify["ok"], true, "{verify}");
 }

@@ -22,9 +22,9 @@ pub enum BenchBackends {
 
 #[derive(clap::Args)]
 pub struct BenchArgs {
-    /// Model written by `pixor export`.
+    /// Model written by `pixor export`; default: the built-in one (models/pixor-sim.onnx).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// Velodyne `.bin` files, or folders of them; read once, before any timing.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -197,7 +197,7 @@ fn to_json(args: &BenchArgs, files: &[PathBuf], runs: &[BackendRun], peak: Optio
         "spread".into(),
         json!("p10/p90 and min/max over runs × frames; the unsuffixed value is the median"),
     );
-    out.insert("model".into(), json!(args.model.display().to_string()));
+    out.insert("model".into(), json!(crate::default_model::display_name(args.model.as_deref())));
     out.insert("threads".into(), json!(args.threads));
     out.insert("runs".into(), json!(args.runs));
     out.insert("warmup".into(), json!(args.warmup));
@@ -231,7 +231,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             backend,
             ..Default::default()
         };
-        let detector = Detector::load(&args.model, &options)
+        let detector = crate::default_model::load_detector(args.model.as_deref(), &options)
             .with_context(|| format!("loading the model on {name}"))?;
         runs.push(BackendRun {
             name,
@@ -256,7 +256,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let peak = peak_rss_mib();
     println!(
         "pixor bench: {}, {} frame(s), {} thread(s), {} run(s) after {} warm-up",
-        args.model.display(),
+        crate::default_model::display_name(args.model.as_deref()),
         files.len(),
         args.threads,
         args.runs,

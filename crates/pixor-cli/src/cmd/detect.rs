@@ -182,10 +182,7 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         backend: args.ort.select(args.backend)?,
         plain_graph: args.plain_graph,
     };
-    let detector = match &args.model {
-        Some(path) => Detector::load(path, &options)?,
-        None => Detector::from_bytes(crate::default_model::BYTES, Path::new(crate::default_model::NAME), &options)?,
-    };
+    let detector = crate::default_model::load_detector(args.model.as_deref(), &options)?;
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
     }

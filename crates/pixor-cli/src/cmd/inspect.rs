@@ -1,14 +1,14 @@
 //! `pixor inspect`: what an exported model contains.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use pixor_builder::{inspect, onnx_read};
 
 #[derive(clap::Args)]
 pub struct InspectArgs {
-    /// An ONNX model written by `pixor export`.
-    model: PathBuf,
+    /// An ONNX model written by `pixor export`; default: the built-in one (models/pixor-sim.onnx).
+    model: Option<PathBuf>,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -18,7 +18,13 @@ pub struct InspectArgs {
 }
 
 pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
-    let (graph, config) = onnx_read::read(&args.model)?;
+    let (graph, config) = match &args.model {
+        Some(path) => onnx_read::read(path)?,
+        None => {
+            let name = Path::new(crate::default_model::NAME);
+            onnx_read::from_model_proto(&onnx_read::decode(crate::default_model::BYTES, name)?, name)?
+        }
+    };
     let summary = inspect::summarize(&graph, &config);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

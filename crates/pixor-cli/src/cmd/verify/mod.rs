@@ -23,9 +23,9 @@ use report::{FrameReport, NetworkReport, Stage, Tolerances, VerifyReport};
 
 #[derive(clap::Args)]
 pub struct VerifyArgs {
-    /// Model written by `pixor export`.
+    /// Model written by `pixor export`; default: the built-in one (models/pixor-sim.onnx).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// Velodyne `.bin` files, or folders of them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -183,8 +183,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         backend,
         plain_graph: args.plain_graph,
     };
-    let tract = Detector::load(&args.model, &options(Backend::Tract))?;
-    let ort = Detector::load(&args.model, &options(args.ort.backend()?))?;
+    let model = args.model.as_deref();
+    let tract = crate::default_model::load_detector(model, &options(Backend::Tract))?;
+    let ort = crate::default_model::load_detector(model, &options(args.ort.backend()?))?;
     let reference = VoxelReference::new(args.python.as_deref(), &tract.config().to_json())?;
     let voxel_reference = format!("tools/voxelize_reference.py on {}", reference.python().display());
     let mut pipelines = Pipelines { tract, ort, reference, fault: args.inject_fault };
@@ -195,7 +196,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     };
     let ok = frames.iter().all(|f| f.failed_stages.is_empty());
     let report = VerifyReport {
-        model: args.model.display().to_string(),
+        model: crate::default_model::display_name(model),
         ours,
         reference_runtime: "onnxruntime",
         voxel_reference,
