@@ -5,14 +5,14 @@
 //! Embedded rather than looked up beside the executable so that an installed `pixor` finds
 //! cars with nothing else on disk; at about 3 MB it costs little.
 
+use std::path::Path;
+
+use pixor_runtime::{Detector, DetectorOptions, RuntimeError};
+
 /// How errors and reports name the built-in model.
 pub const NAME: &str = "models/pixor-sim.onnx (built in)";
 
 pub const BYTES: &[u8] = include_bytes!("../../../models/pixor-sim.onnx");
-
-use std::path::Path;
-
-use pixor_runtime::{Detector, DetectorOptions, RuntimeError};
 
 /// The model of a command's `--model PATH`, or the built-in one when it was left out.
 pub fn load_detector(model: Option<&Path>, options: &DetectorOptions) -> Result<Detector, RuntimeError> {
