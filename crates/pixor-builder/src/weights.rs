@@ -1,6 +1,6 @@
 //! Weights in and out as safetensors, named as the PyTorch state dict names them.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
 use safetensors::tensor::{Dtype, TensorView};
@@ -34,11 +34,10 @@ impl std::fmt::Display for WeightMismatch {
     }
 }
 
-/// `<bn>.num_batches_tracked` is PyTorch training state; accepted and ignored.
-fn is_batch_counter(graph: &Graph, name: &str) -> bool {
-    name.strip_suffix(".num_batches_tracked")
-        .and_then(|node| graph.node_id(node))
-        .is_some_and(|id| matches!(graph.nodes[id].op, Op::BatchNorm { .. }))
+/// The names of the graph's BatchNorm nodes: `<bn>.num_batches_tracked` is PyTorch
+/// training state, accepted and ignored.
+fn batch_norm_names(graph: &Graph) -> HashSet<&str> {
+    graph.nodes.iter().filter(|n| matches!(n.op, Op::BatchNorm { .. })).map(|n| n.name.as_str()).collect()
 }
 
 fn to_f32(view: &TensorView) -> Option<Vec<f32>> {
@@ -75,14 +74,19 @@ pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<Weig
     let st = SafeTensors::deserialize(bytes).map_err(|e| file_err(format!("not a safetensors file: {e}")))?;
     let mut mismatches = Vec::new();
     let mut loaded: BTreeMap<String, Vec<f32>> = BTreeMap::new();
+    let batch_norms = batch_norm_names(graph);
+    let is_batch_counter = |name: &str| name.strip_suffix(".num_batches_tracked").is_some_and(|node| batch_norms.contains(node));
+    // Present in the file but refused: not reported missing as well.
+    let mut refused: HashSet<String> = HashSet::new();
     for (name, view) in st.tensors() {
         let Some(expected) = graph.params.get(&name).map(|t| t.shape.clone()) else {
-            if !is_batch_counter(graph, &name) {
+            if !is_batch_counter(&name) {
                 mismatches.push(WeightMismatch::Unexpected { name, shape: view.shape().to_vec() });
             }
             continue;
         };
         if view.shape() != expected.as_slice() {
+            refused.insert(name.clone());
             mismatches.push(WeightMismatch::Shape { name, expected, found: view.shape().to_vec() });
             continue;
         }
@@ -90,11 +94,14 @@ pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<Weig
             Some(data) => {
                 loaded.insert(name, data);
             }
-            None => mismatches.push(WeightMismatch::Dtype { name, dtype: format!("{:?}", view.dtype()) }),
+            None => {
+                refused.insert(name.clone());
+                mismatches.push(WeightMismatch::Dtype { name, dtype: format!("{:?}", view.dtype()) });
+            }
         }
     }
     for (name, t) in graph.params.iter() {
-        if !loaded.contains_key(name) && !mismatches.iter().any(|m| matches!(m, WeightMismatch::Shape { name: n, .. } | WeightMismatch::Dtype { name: n, .. } if n == name)) {
+        if !loaded.contains_key(name) && !refused.contains(name) {
             mismatches.push(WeightMismatch::Missing { name: name.to_string(), expected: t.shape.clone() });
         }
     }
