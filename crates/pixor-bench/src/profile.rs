@@ -91,7 +91,7 @@ pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
         let node = model.node(id);
         let op = format!("{}", node.op.name());
         let info = node.op.info().ok().map(|i| i.join("; ")).unwrap_or_default();
-        println!("{:>9.1} {:>5.1}%  {:<40} {op} {}", ms(d), 100.0 * d.as_secs_f64() / total.as_secs_f64(), node.name, info.chars().take(60).collect::<String>());
+        println!("{:>9.1} {:>5.1}%  {:<40} {op} {}", ms(d), 100.0 * d.as_secs_f64() / total.as_secs_f64(), node.name, info.chars().take(600).collect::<String>());
     }
     let mut by_op: HashMap<String, Duration> = HashMap::new();
     for &(d, id) in &rows {
