@@ -264,7 +264,7 @@ fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], naive: &[f32])
 }
 
 fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), TestCaseError> {
-    check_config_sequence(&config(out_of_range), frames)
+    check_config_sequence(&config(out_of_range), frames, &[])
 }
 
 /// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask
@@ -272,15 +272,17 @@ fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), Test
 const FINE_SLICES: usize = 112;
 const FINE_Z: Resolution = Resolution { xy: 0.1, z: 0.031_25 };
 
-/// As [`check_sequence`], with a voxelizer made in a pool of `threads` threads (so with
-/// that many groups of planes written in parallel) and `FINE_SLICES` height slices.
-fn check_threads_sequence(threads: usize, frames: &[Frame]) -> Result<(), TestCaseError> {
+/// As [`check_sequence`], with `FINE_SLICES` height slices, frame k voxelized in a pool
+/// of `threads[k % threads.len()]` threads (so with that many groups of planes written in
+/// parallel, changing from one frame to the next).
+fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
     let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, FINE_Z, FINE_SLICES, OutOfRange::Channels, CellAnchor::Center) };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| check_config_sequence(&config, frames))
+    let pools: Vec<rayon::ThreadPool> = threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
+    check_config_sequence(&config, frames, &pools)
 }
 
-fn check_config_sequence(config: &DetectorConfig, frames: &[Frame]) -> Result<(), TestCaseError> {
+/// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are none.
+fn check_config_sequence(config: &DetectorConfig, frames: &[Frame], pools: &[rayon::ThreadPool]) -> Result<(), TestCaseError> {
     let out_of_range = config.layout().unwrap().out_of_range;
     let config = config.clone();
     let mut voxelizer = Voxelizer::new(&config).unwrap();
@@ -296,7 +298,11 @@ fn check_config_sequence(config: &DetectorConfig, frames: &[Frame]) -> Result<()
         if frame.fresh_buffer {
             bev = vec![0.0f32; voxelizer.tensor_len()];
         }
-        let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
+        let stats = match pools.get(k % pools.len().max(1)) {
+            Some(pool) => pool.install(|| voxelizer.voxelize(&points, &mut bev)),
+            None => voxelizer.voxelize(&points, &mut bev),
+        }
+        .unwrap();
         let naive = voxelize_naive(&config, &points).unwrap();
         assert_same_bits(&label, voxelizer.shape(), &bev, &naive)?;
         prop_assert_eq!(stats, contract_stats(&config, &points), "{}: stats", label);
@@ -321,10 +327,10 @@ proptest! {
 
     #[test]
     fn any_thread_count_and_two_word_channel_masks_match_the_naive_one(
-        threads in prop::sample::select(vec![1usize, 3, 7, 64]),
+        threads in prop::collection::vec(prop::sample::select(vec![1usize, 2, 3, 7, 64]), 1..=3),
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
     ) {
-        check_threads_sequence(threads, &frames)?;
+        check_threads_sequence(&threads, &frames)?;
     }
 }
 

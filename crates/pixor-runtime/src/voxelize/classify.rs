@@ -1,13 +1,13 @@
 //! Classifying a frame's points in parallel: the kept ones, compacted, and counts of the rest.
 //!
 //! Each chunk of points writes its kept points, in file order, to the front of its own
-//! stretch of the output, without a branch on whether a point is kept (half a KITTI
-//! sweep lies behind the sensor, in no predictable pattern). On x86-64 with SSE4.1 a
-//! point is one vector `[x, y, z, r]`: one subtract, one divide and one floor give its
-//! three indices with the same IEEE results as the scalar [`Grid::classify`], which is
-//! the portable path and the definition the SSE path is tested against.
+//! stretch of the output. On x86-64 with SSE4.1 four points are transposed into one
+//! vector per coordinate, so that one subtract, one divide and one floor per axis give
+//! four points' indices, with the same IEEE results as the scalar [`Grid::classify`];
+//! that path has no branch on whether a point is kept (half a KITTI sweep lies behind
+//! the sensor, in no predictable pattern). The scalar classification is the portable
+//! path and the definition the SSE path is tested against.
 
-use pixor_config::OutOfRange;
 use rayon::prelude::*;
 
 use super::grid::{Grid, PointCode};
@@ -88,6 +88,8 @@ fn classify_chunk_portable(grid: &Grid, points: &[[f32; 4]], kept: &mut [KeptPoi
 mod sse41 {
     use std::arch::x86_64::*;
 
+    use pixor_config::OutOfRange;
+
     use super::*;
 
     /// As [`classify_chunk_portable`], four points at a time (transposed so that each
@@ -115,8 +117,8 @@ mod sse41 {
             let (mut x, mut y, mut z, mut r) = (load(0), load(1), load(2), load(3));
             _MM_TRANSPOSE4_PS(&mut x, &mut y, &mut z, &mut r);
             // v - v is 0 for a finite v and NaN otherwise; NaN propagates through the sum.
-            let spread = _mm_add_ps(_mm_add_ps(_mm_sub_ps(x, x), _mm_sub_ps(y, y)), _mm_add_ps(_mm_sub_ps(z, z), _mm_sub_ps(r, r)));
-            let finite = _mm_movemask_ps(_mm_cmpeq_ps(spread, zero));
+            let nan_if_non_finite = _mm_add_ps(_mm_add_ps(_mm_sub_ps(x, x), _mm_sub_ps(y, y)), _mm_add_ps(_mm_sub_ps(z, z), _mm_sub_ps(r, r)));
+            let finite = _mm_movemask_ps(_mm_cmpeq_ps(nan_if_non_finite, zero));
             let tx = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(x, x_min), res_xy));
             let ty = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(y, y_min), res_xy));
             let tz = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(z, z_min), res_z));
@@ -156,6 +158,8 @@ mod sse41 {
 
 #[cfg(test)]
 mod tests {
+    use pixor_config::OutOfRange;
+
     use super::*;
 
     /// 32 × 32 cells of 0.1 m with KITTI's 35 height slices.
@@ -183,37 +187,63 @@ mod tests {
         v
     }
 
+    /// A cloud crossing every border, with every kind of special value in every coordinate.
+    fn hard_cloud(grid: &Grid) -> Vec<[f32; 4]> {
+        let xs = axis_values(grid.origin[0], grid.res_xy, grid.columns);
+        let ys = axis_values(grid.origin[1], grid.res_xy, grid.rows);
+        let zs = axis_values(grid.origin[2], grid.res_z, grid.slices);
+        let reflectances = [0.5, 0.0, -0.0, 1e-45, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 3e38];
+        let mut points = Vec::new();
+        for (i, &x) in xs.iter().enumerate() {
+            for (j, &y) in ys.iter().enumerate() {
+                points.push([x, y, zs[(i * 7 + j * 3) % zs.len()], reflectances[(i + 3 * j) % reflectances.len()]]);
+            }
+        }
+        points.extend(zs.iter().map(|&z| [1.05, 0.05, z, 0.5]));
+        // Finite values whose quotients pass 2^31, where a float-to-int conversion saturates.
+        for big in [1e9f32, -1e9, 1e10, -1e10, 2.2e9, 3e38] {
+            points.extend([[big, 0.05, 0.0, 0.5], [1.05, big, 0.0, 0.5], [1.05, 0.05, big, 0.5]]);
+        }
+        points
+    }
+
     #[test]
     fn the_sse_path_keeps_what_the_scalar_definition_keeps() {
+        #[cfg(target_arch = "x86_64")]
+        assert!(std::arch::is_x86_feature_detected!("sse4.1"), "this test is meant to run where the SSE4.1 path exists");
         for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
             let grid = grid(out_of_range);
-            let xs = axis_values(grid.origin[0], grid.res_xy, grid.columns);
-            let ys = axis_values(grid.origin[1], grid.res_xy, grid.rows);
-            let zs = axis_values(grid.origin[2], grid.res_z, grid.slices);
-            let mut points = Vec::new();
-            for (i, &x) in xs.iter().enumerate() {
-                for (j, &y) in ys.iter().enumerate() {
-                    let z = zs[(i * 7 + j * 3) % zs.len()];
-                    let r = if (i + j) % 17 == 0 { f32::NAN } else { (i * j) as f32 * 0.01 };
-                    points.push([x, y, z, r]);
-                }
+            let points = hard_cloud(&grid);
+            let mut expected = vec![KeptPoint::default(); points.len()];
+            let (expected_tally, expected_kept) = classify_chunk_portable(&grid, &points, &mut expected);
+            #[cfg(target_arch = "x86_64")]
+            {
+                let mut kept = vec![KeptPoint::default(); points.len()];
+                // SAFETY: SSE4.1 is present (asserted above).
+                let (tally, n) = unsafe { sse41::classify_chunk(&grid, &points, &mut kept) };
+                assert_eq!(tally, expected_tally, "{out_of_range:?}");
+                assert_eq!(kept[..n], expected[..expected_kept], "{out_of_range:?}");
             }
-            points.extend(zs.iter().map(|&z| [1.05, 0.05, z, 0.5]));
-            let mut kept = vec![KeptPoint::default(); points.len()];
-            let mut counts = vec![0; points.len().div_ceil(CHUNK)];
-            // Dispatches to the SSE4.1 path wherever the CPU has it.
-            let tally = classify_all(&grid, &points, &mut kept, &mut counts);
-            let mut expected_tally = Tally::default();
-            for (c, (chunk, &count)) in points.chunks(CHUNK).zip(&counts).enumerate() {
-                let mut reference = vec![KeptPoint::default(); chunk.len()];
-                let (t, n) = classify_chunk_portable(&grid, chunk, &mut reference);
-                assert_eq!(count, n, "{out_of_range:?} chunk {c}");
-                assert_eq!(kept[c * CHUNK..c * CHUNK + n], reference[..n], "{out_of_range:?} chunk {c}");
-                expected_tally = expected_tally.merge(t);
-            }
-            assert_eq!(tally, expected_tally, "{out_of_range:?}");
-            let kept_points: usize = counts.iter().sum();
-            assert!(kept_points > 1000 && tally.outside_grid > 1000 && tally.non_finite > 100 && tally.outside_height > 10, "{tally:?}");
+            assert!(expected_kept > 1000 && expected_tally.outside_grid > 1000 && expected_tally.non_finite > 1000 && expected_tally.outside_height > 10, "{expected_tally:?}");
         }
+    }
+
+    #[test]
+    fn chunks_keep_their_points_at_the_front_of_their_stretch() {
+        let grid = grid(OutOfRange::Channels);
+        let points = hard_cloud(&grid);
+        let mut kept = vec![KeptPoint::default(); points.len()];
+        let mut counts = vec![0; points.len().div_ceil(CHUNK)];
+        let tally = classify_all(&grid, &points, &mut kept, &mut counts);
+        let mut expected_tally = Tally::default();
+        for (c, (chunk, &count)) in points.chunks(CHUNK).zip(&counts).enumerate() {
+            let mut reference = vec![KeptPoint::default(); chunk.len()];
+            let (t, n) = classify_chunk_portable(&grid, chunk, &mut reference);
+            assert_eq!(count, n, "chunk {c}");
+            assert_eq!(kept[c * CHUNK..c * CHUNK + n], reference[..n], "chunk {c}");
+            expected_tally = expected_tally.merge(t);
+        }
+        assert!(counts.len() > 2, "the cloud spans several chunks");
+        assert_eq!(tally, expected_tally);
     }
 }

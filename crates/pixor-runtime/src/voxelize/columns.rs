@@ -59,8 +59,11 @@ impl Columns {
     pub fn reserve(&mut self, points: usize) -> Result<(), TryReserveError> {
         let most = points.min(self.column_of_cell.len());
         let ColumnSet { columns, masks } = &mut self.current;
-        columns.try_reserve(most.saturating_sub(columns.len()))?;
-        masks.try_reserve((most * self.words).saturating_sub(masks.len()))
+        // What the set holds is two frames old (sets swap each frame) and not needed.
+        columns.clear();
+        masks.clear();
+        columns.try_reserve(most)?;
+        masks.try_reserve(most * self.words)
     }
 
     /// The occupied columns of the last frame written.
@@ -71,7 +74,7 @@ impl Columns {
     /// Finds this frame's columns from the kept points (chunk i's are the first
     /// `kept_per_chunk[i]` of `kept[i * CHUNK..]`), clears the previous frame's cells in
     /// `bev` and writes this frame's; returns the number of occupied columns.
-    pub fn run(&mut self, kept: &[KeptPoint], kept_per_chunk: &[usize], bev: &mut [f32], cells: usize) -> usize {
+    pub fn write_frame(&mut self, kept: &[KeptPoint], kept_per_chunk: &[usize], bev: &mut [f32], cells: usize) -> usize {
         self.gather(kept, kept_per_chunk);
         let words = self.words;
         let reflectance_plane = bev.len() / cells - 1;
@@ -128,7 +131,7 @@ impl Columns {
 fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
     let words = range.start / 64..range.end.div_ceil(64).min(mask.len());
     words.flat_map(move |w| {
-        let mut bits = mask[w];
+        let mut bits = mask[w] & word_range_mask(w, &range);
         std::iter::from_fn(move || {
             (bits != 0).then(|| {
                 let bit = w * 64 + bits.trailing_zeros() as usize;
@@ -137,5 +140,12 @@ fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iterator<Item =
             })
         })
     })
-    .filter(move |bit| range.contains(bit))
+}
+
+/// The bits of word `w` (bits `64 w .. 64 w + 64`) that lie in `range`.
+#[inline(always)]
+fn word_range_mask(w: usize, range: &std::ops::Range<usize>) -> u64 {
+    let (lo, hi) = (range.start.saturating_sub(w * 64).min(64), range.end.saturating_sub(w * 64).min(64));
+    let below = |n: usize| if n >= 64 { u64::MAX } else { (1u64 << n) - 1 };
+    below(hi) & !below(lo)
 }

@@ -79,7 +79,8 @@ pub struct VoxelStats {
 }
 
 /// A voxelizer for one configuration, reused across frames: once its scratch has grown
-/// to the largest cloud seen, a frame allocates nothing.
+/// to the largest cloud seen (which takes two frames of that size, as the current and
+/// previous frames' column lists swap), a frame allocates nothing.
 #[derive(Debug)]
 pub struct Voxelizer {
     grid: Grid,
@@ -149,7 +150,7 @@ impl Voxelizer {
         }
         self.kept_per_chunk.resize(chunks, 0);
         let tally = classify::classify_all(&grid, points, &mut self.kept[..n], &mut self.kept_per_chunk);
-        let occupied_columns = self.columns.run(&self.kept[..n], &self.kept_per_chunk, bev, grid.cells());
+        let occupied_columns = self.columns.write_frame(&self.kept[..n], &self.kept_per_chunk, bev, grid.cells());
 
         Ok(VoxelStats {
             points: n,
@@ -160,8 +161,9 @@ impl Voxelizer {
         })
     }
 
-    /// The BEV cells (`iy * W + ix`) the last call wrote a point into, each once: every
-    /// cell of the tensor that can be non-zero is among them.
+    /// The BEV cells (`iy * W + ix`) the last successful call wrote a point into, each
+    /// once, in the file order of their first point: every cell of the tensor that can be
+    /// non-zero is among them.
     pub fn last_point_cells(&self) -> impl Iterator<Item = u32> + '_ {
         self.columns.last_cells()
     }

@@ -7,7 +7,7 @@ use super::{zeroed, VoxelizeError};
 
 /// The BEV tensor of `points` under `config`, computed one point at a time into a fresh
 /// zeroed buffer, with the contract of the [module](super) and none of [`super::Voxelizer`]'s
-/// bucketing or incremental clearing.
+/// compaction, column gathering or incremental clearing.
 pub fn voxelize_naive(config: &DetectorConfig, points: &[[f32; 4]]) -> Result<Vec<f32>, VoxelizeError> {
     let grid = Grid::from_config(config)?;
     let (width, height, slices) = (grid.columns as i64, grid.rows as i64, grid.slices as i64);
