@@ -32,10 +32,18 @@ pub struct ProfileArgs {
     /// Rows of the per-node table.
     #[arg(long, default_value_t = 25)]
     top: usize,
+    /// Profile the graph with its 1×1 convolution units replaced by the runtime's
+    /// pointwise nodes, as the detector runs it.
+    #[arg(long)]
+    pointwise: bool,
 }
 
 pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
-    let (config, plan) = pixor_runtime::model::load(&args.model)?;
+    let (config, plan) = if args.pointwise {
+        pixor_runtime::model::load_with_pointwise(&args.model)?
+    } else {
+        pixor_runtime::model::load(&args.model)?
+    };
     let frame = one_frame(args.frame.as_deref())?;
     let mut voxelizer = Voxelizer::new(&config)?;
     let mut bev = vec![0.0f32; voxelizer.tensor_len()];

@@ -1,5 +1,6 @@
-//! The sparse first convolutions against tract running the whole exported graph, frame
-//! after frame on one Detector: clouds touching every border, shrinking, empty.
+//! The derived graph (sparse first convolutions, 1×1 units as blocked sgemm) against tract
+//! running the whole exported graph, frame after frame on one Detector: clouds touching
+//! every border, shrinking, empty.
 
 use std::ffi::OsStr;
 use std::path::Path;
@@ -40,6 +41,8 @@ fn check_sequence(model: &Path) {
     let (mut sparse, mut plain) = (detector(model, false), detector(model, true));
     assert_eq!(sparse.sparse_stem_layers(), 2, "the golden model starts with two Conv-BN-ReLU units");
     assert_eq!(plain.sparse_stem_layers(), 0);
+    assert!(sparse.pointwise_units() > 0, "the golden model's bottleneck blocks have 1×1 units");
+    assert_eq!(plain.pointwise_units(), 0);
     // Dense, then sparser, then nothing, then dense again: every frame must put back
     // exactly what the one before changed.
     for (frame, points) in [cloud(1, 3000), cloud(2, 40), Vec::new(), cloud(3, 800), cloud(3, 800)].iter().enumerate() {

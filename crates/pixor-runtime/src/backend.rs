@@ -34,7 +34,7 @@ impl Backend {
 pub(crate) enum Runner {
     /// tract, with the first convolutions computed sparsely ahead of it when the graph
     /// allows ([`SparseStem`]); the stem's output tensor is reused frame after frame.
-    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>> },
+    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>>, pointwise_units: usize },
     #[cfg(feature = "ort")]
     Onnxruntime(crate::onnxruntime::OrtNetwork),
 }
@@ -52,7 +52,9 @@ impl Runner {
             Backend::Tract => {
                 let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
-                let network = Network::new(crate::model::tract_plan(model.0, config, path, start)?, threads);
+                let pointwise = if plain_graph { Vec::new() } else { crate::pointwise::find(model.0) };
+                let (plan, pointwise_units) = crate::model::tract_plan(model.0, config, path, start, &pointwise)?;
+                let network = Network::new(plan, threads);
                 let stem = match stem {
                     Some(mut stem) => {
                         stem.allocate().map_err(|e| RuntimeError::Model {
@@ -63,7 +65,7 @@ impl Runner {
                     }
                     None => None,
                 };
-                Ok(Runner::Tract { network, stem })
+                Ok(Runner::Tract { network, stem, pointwise_units })
             }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {
@@ -90,12 +92,21 @@ impl Runner {
         }
     }
 
+    /// How many 1×1 convolution units run as the runtime's pointwise nodes (0: none).
+    pub(crate) fn pointwise_units(&self) -> usize {
+        match self {
+            Runner::Tract { pointwise_units, .. } => *pointwise_units,
+            #[cfg(feature = "ort")]
+            Runner::Onnxruntime(_) => 0,
+        }
+    }
+
     /// Runs on `input`, handing it back for reuse. `cells` are the cells the voxelizer
     /// wrote, the only ones of `input` that can be non-zero.
     pub(crate) fn run(&mut self, input: Tensor, cells: impl Iterator<Item = u32>) -> Result<(Tensor, NetworkOutput), RuntimeError> {
         match self {
-            Runner::Tract { network, stem: None } => network.run(input),
-            Runner::Tract { network, stem: Some(stem) } => {
+            Runner::Tract { network, stem: None, .. } => network.run(input),
+            Runner::Tract { network, stem: Some(stem), .. } => {
                 let (stem, buffer) = &mut **stem;
                 let fresh = buffer.is_none();
                 let mut out = match buffer.take() {

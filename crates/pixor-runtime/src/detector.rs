@@ -121,6 +121,12 @@ impl Detector {
         self.network.sparse_stem_layers()
     }
 
+    /// How many of the graph's `Conv 1×1 → [BatchNorm] → [Add] → [Relu]` units run as the
+    /// runtime's blocked-sgemm nodes inside tract's plan (tract only, `plain_graph` off).
+    pub fn pointwise_units(&self) -> usize {
+        self.network.pointwise_units()
+    }
+
     /// The score threshold and NMS IoU threshold in effect (the model's, or the overrides).
     pub fn thresholds(&self) -> (f32, f64) {
         (self.score_threshold, self.nms_iou)

@@ -20,6 +20,8 @@ pub mod encode;
 pub mod detector;
 pub mod model;
 pub mod network;
+mod onnx_graph;
+mod pointwise;
 mod output_map;
 #[cfg(feature = "ort")]
 pub mod onnxruntime;
