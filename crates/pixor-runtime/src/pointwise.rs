@@ -132,7 +132,8 @@ pub(crate) fn splice(model: &mut TypedModel, units: &[PointwiseUnit]) -> TractRe
     Ok(replaced)
 }
 
-/// Replaces one unit; false if the model does not hold its tensors.
+/// Replaces one unit; false if the model does not hold its tensors or the unit would not
+/// compute the tensor the graph has there.
 fn splice_one(model: &mut TypedModel, unit: &PointwiseUnit) -> TractResult<bool> {
     let outlet = |name: &str| model.find_outlet_label(name);
     let (Some(input), Some(output)) = (outlet(&unit.input), outlet(&unit.output)) else { return Ok(false) };
@@ -149,8 +150,11 @@ fn splice_one(model: &mut TypedModel, unit: &PointwiseUnit) -> TractResult<bool>
         inputs.push(patch.tap_model(model, r)?);
     }
     let wired = patch.wire_node(format!("{}.pointwise", unit.op.name), unit.op.clone(), &inputs)?;
-    let (ours, theirs) = (patch.outlet_fact(wired[0])?.clone(), model.outlet_fact(output)?.clone());
-    ensure!(ours == theirs, "it computes {ours:?} where the graph has {theirs:?}");
+    let (ours, theirs) = (patch.outlet_fact(wired[0])?, model.outlet_fact(output)?);
+    if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
+        // Not the unit the pattern took it for: tract keeps computing it as exported.
+        return Ok(false);
+    }
     patch.shunt_outside(model, output, wired[0])?;
     patch.apply(model)?;
     Ok(true)
