@@ -181,8 +181,8 @@ impl TypedOp for PointwiseConv {
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
         let shape = inputs[0].shape.as_concrete().with_context(|| format!("{}: the input shape is not concrete", self.name))?;
         ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == self.in_channels, "{}: input {shape:?}, expected [1, {}, H, W]", self.name, self.in_channels);
-        // ONNX's output size without padding: floor((n - 1) / stride) + 1.
-        let out = [1, self.out_channels, (shape[2].max(1) - 1) / self.stride + 1, (shape[3].max(1) - 1) / self.stride + 1];
+        let grid = self.output_grid(Grid { rows: shape[2], columns: shape[3] });
+        let out = [1, self.out_channels, grid.rows, grid.columns];
         if self.residual {
             let r = inputs.get(1).and_then(|f| f.shape.as_concrete()).with_context(|| format!("{}: no concrete residual", self.name))?;
             ensure!(r == out, "{}: residual {r:?}, expected {out:?}", self.name);
@@ -203,7 +203,7 @@ impl EvalOp for PointwiseConv {
             None => None,
         };
         let input = Grid { rows: inputs[0].shape()[2], columns: inputs[0].shape()[3] };
-        let output = Grid { rows: (input.rows.max(1) - 1) / self.stride + 1, columns: (input.columns.max(1) - 1) / self.stride + 1 };
+        let output = self.output_grid(input);
         ensure!(x.len() == self.in_channels * input.rows * input.columns, "{}: input of {} floats for {input:?}", self.name, x.len());
         // SAFETY: every element is written before the tensor is read: the blocks of
         // `compute_rows` cover every output pixel of every channel, and sgemm with beta 0
@@ -212,7 +212,8 @@ impl EvalOp for PointwiseConv {
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
         let pixels = output.rows * output.columns;
-        let groups = match current_tract_executor() {
+        let executor = current_tract_executor();
+        let groups = match &executor {
             Executor::SingleThread => 1,
             Executor::MultiThread(pool) => pool.current_num_threads(),
             Executor::RayonGlobal => rayon::current_num_threads(),
@@ -222,7 +223,7 @@ impl EvalOp for PointwiseConv {
         let run = |y: &mut [f32]| {
             y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(g, rows)| self.compute_rows(g * rows_per_group, rows, &job));
         };
-        match current_tract_executor() {
+        match executor {
             Executor::MultiThread(pool) => pool.install(|| run(y)),
             _ if groups == 1 => self.compute_rows(0, y, &job),
             _ => run(y),
@@ -247,6 +248,12 @@ struct Job<'a> {
 }
 
 impl PointwiseConv {
+    /// ONNX's output size without padding: floor((n - 1) / stride) + 1 per axis.
+    fn output_grid(&self, input: Grid) -> Grid {
+        let along = |n: usize| (n.max(1) - 1) / self.stride + 1;
+        Grid { rows: along(input.rows), columns: along(input.columns) }
+    }
+
     /// Output channels `first..` (as many as `rows` holds) for every output pixel: blocks
     /// of [`BLOCK`] contiguous pixels at stride 1, one output row at stride 2 (whose input
     /// pixels are every second one of an input row).
