@@ -32,15 +32,15 @@ pub struct ProfileArgs {
     /// Rows of the per-node table.
     #[arg(long, default_value_t = 25)]
     top: usize,
-    /// Profile the graph with its 1×1 convolution units replaced by the runtime's
-    /// pointwise nodes, as the detector runs it.
+    /// Profile the graph with its convolution units replaced by the runtime's fused
+    /// nodes, as the detector runs it.
     #[arg(long)]
-    pointwise: bool,
+    fused: bool,
 }
 
 pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
-    let (config, plan) = if args.pointwise {
-        pixor_runtime::model::load_with_pointwise(&args.model)?
+    let (config, plan) = if args.fused {
+        pixor_runtime::model::load_with_fused_convs(&args.model)?
     } else {
         pixor_runtime::model::load(&args.model)?
     };

@@ -1,6 +1,7 @@
-//! The derived graph (sparse first convolutions, 1×1 units as blocked sgemm) against tract
-//! running the whole exported graph, frame after frame on one Detector: clouds touching
-//! every border, shrinking, empty.
+//! The derived graph (sparse first convolutions, convolution units on the runtime's
+//! kernels) against tract running the whole exported graph, frame after frame on one
+//! Detector: clouds touching every border, shrinking, empty. `sgemm_fallback.rs` runs the
+//! same checks with the AVX-512 kernels turned off.
 
 use std::ffi::OsStr;
 use std::path::Path;
@@ -37,12 +38,12 @@ fn detector(model: &Path, plain_graph: bool) -> Detector {
     Detector::load(model, &DetectorOptions { plain_graph, score_threshold: Some(0.0), ..Default::default() }).unwrap()
 }
 
-fn check_sequence(model: &Path) {
+pub fn check_sequence(model: &Path) {
     let (mut sparse, mut plain) = (detector(model, false), detector(model, true));
     assert_eq!(sparse.sparse_stem_layers(), 2, "the golden model starts with two Conv-BN-ReLU units");
     assert_eq!(plain.sparse_stem_layers(), 0);
-    assert!(sparse.pointwise_units() > 0, "the golden model's bottleneck blocks have 1×1 units");
-    assert_eq!(plain.pointwise_units(), 0);
+    assert!(sparse.fused_conv_units() > 0, "the golden model's bottleneck blocks have 1×1 units");
+    assert_eq!(plain.fused_conv_units(), 0);
     // Dense, then sparser, then nothing, then dense again: every frame must put back
     // exactly what the one before changed.
     for (frame, points) in [cloud(1, 3000), cloud(2, 40), Vec::new(), cloud(3, 800), cloud(3, 800)].iter().enumerate() {
@@ -57,18 +58,27 @@ fn check_sequence(model: &Path) {
 
 #[test]
 fn the_sparse_stem_computes_what_the_whole_graph_computes() {
-    check_sequence(&pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx"));
+    check_sequence(&golden_model());
+}
+
+pub fn golden_model() -> std::path::PathBuf {
+    pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")
 }
 
 #[test]
 fn the_sparse_stem_also_reads_folded_batch_norms() {
     let dir = tempfile::tempdir().unwrap();
-    let (profile, out) = (pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"), dir.path().join("folded.onnx"));
+    check_sequence(&export_folded(dir.path()));
+}
+
+/// The golden profile exported with BatchNorms folded into the convolutions, in `dir`.
+pub fn export_folded(dir: &Path) -> std::path::PathBuf {
+    let (profile, out) = (pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"), dir.join("folded.onnx"));
     let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
         .args([OsStr::new("export"), "--config".as_ref(), profile.as_os_str(), "--out".as_ref(), out.as_os_str()])
         .args(["--seed", "5", "--random-bn-stats", "6", "--fold-bn"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    check_sequence(&out);
+    out
 }

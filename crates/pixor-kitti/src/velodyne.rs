@@ -21,7 +21,7 @@ pub fn read_velodyne(path: &Path) -> Result<Vec<Point>, KittiError> {
 /// Values are returned exactly as stored: NaN or infinite coordinates are left for the
 /// voxelizer to reject, since only it knows its region of interest.
 pub fn parse_velodyne(bytes: &[u8], path: &Path) -> Result<Vec<Point>, KittiError> {
-    if bytes.len() % POINT_RECORD_BYTES != 0 {
+    if !bytes.len().is_multiple_of(POINT_RECORD_BYTES) {
         return Err(KittiError::VelodyneSize {
             path: path.to_path_buf(),
             size: bytes.len(),

@@ -34,7 +34,7 @@ impl Backend {
 pub(crate) enum Runner {
     /// tract, with the first convolutions computed sparsely ahead of it when the graph
     /// allows ([`SparseStem`]); the stem's output tensor is reused frame after frame.
-    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>>, pointwise_units: usize },
+    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>>, fused_conv_units: usize },
     #[cfg(feature = "ort")]
     Onnxruntime(crate::onnxruntime::OrtNetwork),
 }
@@ -52,8 +52,8 @@ impl Runner {
             Backend::Tract => {
                 let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
-                let pointwise = if plain_graph { Vec::new() } else { crate::pointwise::find(model.0) };
-                let (plan, pointwise_units) = crate::model::tract_plan(model.0, config, path, start, &pointwise)?;
+                let units = if plain_graph { Vec::new() } else { crate::fused_conv::find(model.0) };
+                let (plan, fused_conv_units) = crate::model::tract_plan(model.0, config, path, start, &units)?;
                 let network = Network::new(plan, threads);
                 let stem = match stem {
                     Some(mut stem) => {
@@ -65,7 +65,7 @@ impl Runner {
                     }
                     None => None,
                 };
-                Ok(Runner::Tract { network, stem, pointwise_units })
+                Ok(Runner::Tract { network, stem, fused_conv_units })
             }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {
@@ -92,10 +92,10 @@ impl Runner {
         }
     }
 
-    /// How many 1×1 convolution units run as the runtime's pointwise nodes (0: none).
-    pub(crate) fn pointwise_units(&self) -> usize {
+    /// How many convolution units run as the runtime's fused nodes (0: none).
+    pub(crate) fn fused_conv_units(&self) -> usize {
         match self {
-            Runner::Tract { pointwise_units, .. } => *pointwise_units,
+            Runner::Tract { fused_conv_units, .. } => *fused_conv_units,
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(_) => 0,
         }

@@ -121,10 +121,10 @@ impl Detector {
         self.network.sparse_stem_layers()
     }
 
-    /// How many of the graph's `Conv 1×1 → [BatchNorm] → [Add] → [Relu]` units run as the
-    /// runtime's blocked-sgemm nodes inside tract's plan (tract only, `plain_graph` off).
-    pub fn pointwise_units(&self) -> usize {
-        self.network.pointwise_units()
+    /// How many of the graph's `Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]` units run
+    /// as the runtime's fused nodes inside tract's plan (tract only, `plain_graph` off).
+    pub fn fused_conv_units(&self) -> usize {
+        self.network.fused_conv_units()
     }
 
     /// The score threshold and NMS IoU threshold in effect (the model's, or the overrides).

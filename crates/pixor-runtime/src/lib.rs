@@ -5,7 +5,10 @@
 //! voxelizes the sweep into a reused input tensor ([`voxelize`]), runs the network with
 //! tract at a concrete input shape ([`network`]), reads boxes off the cells that score
 //! above the threshold ([`decode`]) and keeps the best by exact oriented-box NMS
-//! (`pixor_geometry`).
+//! (`pixor_geometry`). On the tract path the first convolutions run sparse
+//! ([`sparse_stem`]) and the other convolution units on the runtime's own kernels
+//! (AVX-512 direct convolutions where the CPU has them), all derived from the graph at
+//! load time: the ONNX file stays the standard network.
 //!
 //! The network can run on onnxruntime instead ([`backend`]), with the `ort` cargo
 //! feature: onnxruntime's shared library is loaded at run time, for cross-runtime
@@ -20,8 +23,9 @@ pub mod encode;
 pub mod detector;
 pub mod model;
 pub mod network;
+mod direct_conv;
+mod fused_conv;
 mod onnx_graph;
-mod pointwise;
 mod output_map;
 #[cfg(feature = "ort")]
 pub mod onnxruntime;

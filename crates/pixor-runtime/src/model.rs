@@ -74,12 +74,12 @@ pub fn load(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     load_bytes(&bytes, path)
 }
 
-/// As [`load`], with the graph's 1×1 convolution units replaced by the runtime's own
-/// pointwise nodes, as a [`crate::Detector`] runs them (the sparse stem left out).
-pub fn load_with_pointwise(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
+/// As [`load`], with the graph's convolution units replaced by the runtime's own fused
+/// convolution nodes, as a [`crate::Detector`] runs them (the sparse stem left out).
+pub fn load_with_fused_convs(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     let bytes = read_bytes(path)?;
     let (config, proto) = check_bytes(&bytes, path)?;
-    let (plan, _) = tract_plan(&proto, &config, path, None, &crate::pointwise::find(&proto))?;
+    let (plan, _) = tract_plan(&proto, &config, path, None, &crate::fused_conv::find(&proto))?;
     Ok((config, plan))
 }
 
@@ -115,13 +115,13 @@ pub fn check_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, pb::Mod
 
 /// tract's plan of the graph, starting at the tensor `start` (with its shape) instead of
 /// the graph input when given (the nodes before it are then left out), with the
-/// `pointwise` units it holds replaced by the runtime's own nodes; also how many were.
+/// convolution `units` it holds replaced by the runtime's own nodes; also how many were.
 pub(crate) fn tract_plan(
     proto: &pb::ModelProto,
     config: &DetectorConfig,
     path: &Path,
     start: Option<(&str, [usize; 4])>,
-    pointwise: &[crate::pointwise::PointwiseUnit],
+    units: &[crate::fused_conv::ConvUnit],
 ) -> Result<(Plan, usize), RuntimeError> {
     (|| -> TractResult<(Plan, usize)> {
         let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
@@ -134,7 +134,7 @@ pub(crate) fn tract_plan(
         };
         model.set_input_fact(0, f32::fact(shape).into())?;
         let mut model = model.into_typed()?;
-        let spliced = crate::pointwise::splice(&mut model, pointwise)?;
+        let spliced = crate::fused_conv::splice(&mut model, units)?;
         Ok((model.into_optimized()?.into_runnable()?, spliced))
     })()
     .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))

@@ -1,8 +1,8 @@
 //! Reading an exported ONNX graph's structure: attributes, float initializers, consumers,
 //! and a convolution's BatchNormalization folded into per-channel scale and bias.
 //!
-//! What the runtime derives from a graph at load time (the sparse stem, the pointwise
-//! convolutions) finds its patterns with these; a graph that does not match is simply
+//! What the runtime derives from a graph at load time (the sparse stem, the fused
+//! convolution units) finds its patterns with these; a graph that does not match is simply
 //! run by tract as it is.
 
 use tract_onnx::pb;

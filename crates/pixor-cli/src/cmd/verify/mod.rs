@@ -190,9 +190,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let voxel_reference = format!("tools/voxelize_reference.py on {}", reference.python().display());
     let mut pipelines = Pipelines { tract, ort, reference, fault: args.inject_fault };
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
-    let ours = match (pipelines.tract.sparse_stem_layers(), pipelines.tract.pointwise_units()) {
+    let ours = match (pipelines.tract.sparse_stem_layers(), pipelines.tract.fused_conv_units()) {
         (0, 0) => "tract (the graph as exported)".to_string(),
-        (stem, pointwise) => format!("tract (first {stem} convolution(s) sparse, {pointwise} 1×1 unit(s) by blocked sgemm)"),
+        (stem, fused) => format!("tract (first {stem} convolution(s) sparse, {fused} convolution unit(s) by the runtime's kernels)"),
     };
     let ok = frames.iter().all(|f| f.failed_stages.is_empty());
     let report = VerifyReport {

@@ -1,16 +1,16 @@
-//! 1×1 convolutions (with their BatchNorm, residual Add and ReLU) run as one blocked sgemm.
+//! Convolution units (Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]) run by the runtime's own kernels.
 //!
-//! tract lowers a 1×1 convolution to a matrix product whose kernel choice suits large
-//! inner dimensions; PIXOR's bottleneck blocks have 24 to 96 input channels, where it
-//! reached about 8 GFLOP/s here (a 24→96 1×1 over 350×400 cells: 64 ms, against 16 ms
-//! for the same product in OpenBLAS). [`PointwiseConv`] computes
-//! `relu(W·x + b [+ residual])` with `matrixmultiply`'s sgemm straight into the output,
-//! one block of pixels at a time (one output row for the stride-2 shortcuts), and
-//! applies the bias, residual and ReLU to the block while it is still in cache; output
-//! channels are split among tract's threads. At load time [`find`] reads the units in
-//! the exported graph and [`splice`] replaces them in tract's typed model; the ONNX file
-//! is untouched and `pixor verify` checks the result against onnxruntime running the
-//! whole graph.
+//! tract lowers a convolution to a matrix product whose kernel choice suits large inner
+//! dimensions; on PIXOR's bottleneck blocks (24 to 96 input channels) it reached about 8
+//! GFLOP/s for the 1×1s and 20–50 for the 3×3s here, with a single-threaded `Pad` before
+//! each 3×3. A [`FusedConv`] node computes `relu(conv(x, W) + b [+ residual])` for a whole
+//! unit: on AVX-512 CPUs with [`crate::direct_conv`] (both kernel sizes, stride 1 or 2);
+//! without AVX-512 only the 1×1s, with `matrixmultiply`'s sgemm straight into the output,
+//! one block of pixels at a time (one output row at stride 2), bias, residual and ReLU
+//! applied while the block is in cache, the 3×3s left to tract. Work is split among
+//! tract's threads. At load time [`find`] reads the units in the exported graph and
+//! [`splice`] replaces them in tract's typed model; the ONNX file is untouched and `pixor
+//! verify` checks the result against onnxruntime running the whole graph.
 
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -21,52 +21,59 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
+use crate::direct_conv::{self, ConvGeometry, DirectConv};
 use crate::onnx_graph::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
 
 /// Pixels per sgemm call: the block of output (channels × pixels) stays in L2 for the
 /// epilogue.
 const BLOCK: usize = 2048;
 
-/// One `Conv 1×1 → [BatchNormalization] → [Add residual] → [Relu]` unit of the graph.
+/// One `Conv 1×1 or 3×3 → [BatchNormalization] → [Add residual] → [Relu]` unit of the graph.
 #[derive(Debug, Clone)]
-pub(crate) struct PointwiseUnit {
+pub(crate) struct ConvUnit {
     /// The Conv's input tensor, the residual's, and the unit's output tensor.
     pub input: String,
     pub residual: Option<String>,
     pub output: String,
-    pub op: PointwiseConv,
+    pub op: FusedConv,
 }
 
 #[derive(Debug, Clone)]
-pub(crate) struct PointwiseConv {
+pub(crate) struct FusedConv {
     name: String,
     in_channels: usize,
     out_channels: usize,
-    /// `[out][in]`, BatchNorm folded.
+    /// 1, or 3 with padding 1 (then only with `direct`).
+    kernel: usize,
+    /// `[out][in][ky][kx]`, BatchNorm folded.
     weights: Arc<Vec<f32>>,
     bias: Arc<Vec<f32>>,
     /// 1 or 2, along both axes.
     stride: usize,
     residual: bool,
     relu: bool,
+    /// The AVX-512 kernel with the packed weights, where the CPU and the shape allow.
+    direct: Option<Arc<DirectConv>>,
 }
 
-impl PartialEq for PointwiseConv {
+impl PartialEq for FusedConv {
     fn eq(&self, other: &Self) -> bool {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         (self.name == other.name && self.in_channels == other.in_channels && self.out_channels == other.out_channels)
-            && (self.stride, self.residual, self.relu) == (other.stride, other.residual, other.relu)
+            && (self.kernel, self.stride, self.residual, self.relu) == (other.kernel, other.stride, other.residual, other.relu)
+            && self.direct.is_some() == other.direct.is_some()
             && bits(&self.weights) == bits(&other.weights)
             && bits(&self.bias) == bits(&other.bias)
     }
 }
 
-impl Eq for PointwiseConv {}
+impl Eq for FusedConv {}
 
 /// Every unit of the graph whose intermediate tensors only the unit reads. A node goes to
 /// one unit at most, the first in graph order: where a block's Add sums two 1×1 branches
-/// (its last convolution and its downsampling shortcut), only one of them takes it.
-pub(crate) fn find(proto: &pb::ModelProto) -> Vec<PointwiseUnit> {
+/// (its last convolution and its downsampling shortcut), only one of them takes it. The
+/// 3×3 units are taken only where the CPU runs [`DirectConv`].
+pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
     let Some(graph) = proto.graph.as_ref() else { return Vec::new() };
     let mut claimed: HashSet<&str> = HashSet::new();
     let mut units = Vec::new();
@@ -81,11 +88,17 @@ pub(crate) fn find(proto: &pb::ModelProto) -> Vec<PointwiseUnit> {
 
 /// The unit starting at `conv`, taking no node of `claimed`, and the names of the Add and
 /// Relu nodes it takes.
-fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&str>) -> Option<(PointwiseUnit, Vec<&'g str>)> {
-    let Some(stride) = [1, 2].into_iter().find(|&s| is_plain_conv(conv, [1, 1], [0; 4], s)) else { return None };
+fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&str>) -> Option<(ConvUnit, Vec<&'g str>)> {
+    let (kernel, stride) = if let Some(stride) = [1, 2].into_iter().find(|&s| is_plain_conv(conv, [1, 1], [0; 4], s)) {
+        (1, stride as usize)
+    } else if let Some(stride) = [1, 2].into_iter().find(|&s| direct_conv::available() && is_plain_conv(conv, [3, 3], [1; 4], s)) {
+        (3, stride as usize)
+    } else {
+        return None;
+    };
     let FoldedConv { out_channels, kernel: weights, bias, mut output, mut next } = conv_folded(graph, conv)?;
-    let in_channels = weights.len() / out_channels.max(1);
-    if out_channels == 0 || in_channels * out_channels != weights.len() {
+    let in_channels = weights.len() / (out_channels * kernel * kernel).max(1);
+    if out_channels == 0 || in_channels * out_channels * kernel * kernel != weights.len() {
         return None;
     }
     let mut residual = None;
@@ -107,25 +120,37 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
         output = relu.output.first()?.clone();
         taken.push(relu.name.as_str());
     }
-    let op = PointwiseConv {
+    // The direct kernel wherever the CPU runs it: alone, the narrowing 1×1s (192→48) were
+    // a little slower than the sgemm, but over the whole network the direct kernel on every
+    // unit was faster (1.23 against 1.32 s at 1 thread).
+    let direct = direct_conv::available()
+        .then(|| DirectConv::new(ConvGeometry { in_channels, out_channels, kernel, stride }, &weights, &bias, relu))
+        .flatten()
+        .map(Arc::new);
+    if kernel == 3 && direct.is_none() {
+        return None;
+    }
+    let op = FusedConv {
         name: conv.name.clone(),
         in_channels,
         out_channels,
+        kernel,
+        direct,
         weights: Arc::new(weights),
         bias: Arc::new(bias),
-        stride: stride as usize,
+        stride,
         residual: residual.is_some(),
         relu,
     };
-    Some((PointwiseUnit { input: conv.input.first()?.clone(), residual, output, op }, taken))
+    Some((ConvUnit { input: conv.input.first()?.clone(), residual, output, op }, taken))
 }
 
 /// Replaces each unit whose tensors the typed model holds (a unit before the model's
-/// start is not there) with one [`PointwiseConv`] node; returns how many it replaced.
-pub(crate) fn splice(model: &mut TypedModel, units: &[PointwiseUnit]) -> TractResult<usize> {
+/// start is not there) with one [`FusedConv`] node; returns how many it replaced.
+pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> TractResult<usize> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit).with_context(|| format!("replacing the 1×1 unit {}", unit.op.name))? {
+        if splice_one(model, unit).with_context(|| format!("replacing the {0}×{0} unit {1}", unit.op.kernel, unit.op.name))? {
             replaced += 1;
         }
     }
@@ -134,7 +159,7 @@ pub(crate) fn splice(model: &mut TypedModel, units: &[PointwiseUnit]) -> TractRe
 
 /// Replaces one unit; false if the model does not hold its tensors or the unit would not
 /// compute the tensor the graph has there.
-fn splice_one(model: &mut TypedModel, unit: &PointwiseUnit) -> TractResult<bool> {
+fn splice_one(model: &mut TypedModel, unit: &ConvUnit) -> TractResult<bool> {
     let outlet = |name: &str| model.find_outlet_label(name);
     let (Some(input), Some(output)) = (outlet(&unit.input), outlet(&unit.output)) else { return Ok(false) };
     let residual = match &unit.residual {
@@ -149,7 +174,7 @@ fn splice_one(model: &mut TypedModel, unit: &PointwiseUnit) -> TractResult<bool>
     if let Some(r) = residual {
         inputs.push(patch.tap_model(model, r)?);
     }
-    let wired = patch.wire_node(format!("{}.pointwise", unit.op.name), unit.op.clone(), &inputs)?;
+    let wired = patch.wire_node(format!("{}.fused", unit.op.name), unit.op.clone(), &inputs)?;
     let (ours, theirs) = (patch.outlet_fact(wired[0])?, model.outlet_fact(output)?);
     if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
         // Not the unit the pattern took it for: tract keeps computing it as exported.
@@ -160,22 +185,26 @@ fn splice_one(model: &mut TypedModel, unit: &PointwiseUnit) -> TractResult<bool>
     Ok(true)
 }
 
-impl Op for PointwiseConv {
+impl Op for FusedConv {
     fn name(&self) -> StaticName {
-        "PointwiseConv".into()
+        "FusedConv".into()
     }
 
     fn info(&self) -> TractResult<Vec<String>> {
+        let kernel = match self.direct {
+            Some(_) => "AVX-512 direct convolution".to_string(),
+            None => format!("matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row"),
+        };
         Ok(vec![format!(
-            "{}→{} 1×1 stride {}, residual {}, relu {}, matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row",
-            self.in_channels, self.out_channels, self.stride, self.residual, self.relu
+            "{}→{} {}×{} stride {}, residual {}, relu {}, {kernel}",
+            self.in_channels, self.out_channels, self.kernel, self.kernel, self.stride, self.residual, self.relu
         )])
     }
 
     op_as_typed_op!();
 }
 
-impl TypedOp for PointwiseConv {
+impl TypedOp for FusedConv {
     as_op!();
 
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
@@ -191,7 +220,7 @@ impl TypedOp for PointwiseConv {
     }
 }
 
-impl EvalOp for PointwiseConv {
+impl EvalOp for FusedConv {
     op_out_of_plan!();
 
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
@@ -205,9 +234,9 @@ impl EvalOp for PointwiseConv {
         let input = Grid { rows: inputs[0].shape()[2], columns: inputs[0].shape()[3] };
         let output = self.output_grid(input);
         ensure!(x.len() == self.in_channels * input.rows * input.columns, "{}: input of {} floats for {input:?}", self.name, x.len());
-        // SAFETY: every element is written before the tensor is read: the blocks of
-        // `compute_rows` cover every output pixel of every channel, and sgemm with beta 0
-        // writes its whole C without reading it.
+        // SAFETY: every element is written before the tensor is read: the direct kernel's
+        // tiles, like the blocks of `compute_rows`, cover every output pixel of every
+        // channel, and sgemm with beta 0 writes its whole C without reading it.
         let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, self.out_channels, output.rows, output.columns])? };
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
@@ -220,15 +249,17 @@ impl EvalOp for PointwiseConv {
         };
         let rows_per_group = self.out_channels.div_ceil(groups.max(1));
         let job = Job { x, residual, input, output };
-        let run = |y: &mut [f32]| {
-            y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(g, rows)| self.compute_rows(g * rows_per_group, rows, &job));
+        let run = |y: &mut [f32]| match &self.direct {
+            Some(direct) => direct.run((input.rows, input.columns), x, residual, y, groups),
+            None if groups == 1 => self.compute_rows(0, y, &job),
+            None => {
+                y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(g, rows)| self.compute_rows(g * rows_per_group, rows, &job))
+            }
         };
         match executor {
             Executor::MultiThread(pool) => pool.install(|| run(y)),
-            _ if groups == 1 => self.compute_rows(0, y, &job),
             _ => run(y),
         }
-        drop(y_view);
         Ok(tvec!(out.into_tvalue()))
     }
 }
@@ -247,11 +278,12 @@ struct Job<'a> {
     output: Grid,
 }
 
-impl PointwiseConv {
-    /// ONNX's output size without padding: floor((n - 1) / stride) + 1 per axis.
+impl FusedConv {
+    /// ONNX's output size; padding `kernel / 2` (0 for the 1×1s, 1 for the 3×3s).
     fn output_grid(&self, input: Grid) -> Grid {
-        let along = |n: usize| (n.max(1) - 1) / self.stride + 1;
-        Grid { rows: along(input.rows), columns: along(input.columns) }
+        let geometry = ConvGeometry { in_channels: self.in_channels, out_channels: self.out_channels, kernel: self.kernel, stride: self.stride };
+        let (rows, columns) = geometry.output_grid((input.rows, input.columns));
+        Grid { rows, columns }
     }
 
     /// Output channels `first..` (as many as `rows` holds) for every output pixel: blocks
