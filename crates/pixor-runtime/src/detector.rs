@@ -1,6 +1,7 @@
 //! The embeddable detector: load a model once, then voxelize → network → decode → NMS per frame.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use pixor_config::DetectorConfig;
@@ -57,7 +58,7 @@ pub struct FrameResult {
 /// Overrides of the model's own settings.
 #[derive(Debug, Clone, Default)]
 pub struct DetectorOptions {
-    /// Threads for the network; 0 or 1 means one.
+    /// Threads for every stage (voxelizer, sparse stem, network); 0 or 1 means one.
     pub threads: usize,
     pub backend: Backend,
     pub score_threshold: Option<f32>,
@@ -77,6 +78,9 @@ pub struct Detector {
     score_threshold: f32,
     nms_iou: f64,
     candidates: Vec<Candidate>,
+    /// Where the voxelizer and the sparse stem run their parallel loops: `threads` of
+    /// them, not rayon's global pool (one per core), so that `threads` means what it says.
+    pool: Arc<rayon::ThreadPool>,
 }
 
 impl Detector {
@@ -108,7 +112,13 @@ impl Detector {
         let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model { path: path.display().to_string(), reason: e.to_string() })?;
         let decoder = Decoder::new(&config);
         let nms_iou = nms_iou as f64;
-        Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config })
+        let threads = options.threads.max(1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("pixor-{i}"))
+            .build()
+            .map_err(|e| RuntimeError::Options(format!("cannot start {threads} thread(s): {e}")))?;
+        Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config, pool: Arc::new(pool) })
     }
 
     pub fn config(&self) -> &DetectorConfig {
@@ -158,6 +168,11 @@ impl Detector {
 
     /// As [`Self::detect`], also returning the network's output maps.
     pub fn detect_with_maps(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
+        let pool = Arc::clone(&self.pool);
+        pool.install(|| self.detect_in_pool(points))
+    }
+
+    fn detect_in_pool(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
         let t0 = Instant::now();
         let mut bev = self.input_buffer()?;
         let voxel_stats = {

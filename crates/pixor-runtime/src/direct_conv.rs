@@ -27,6 +27,9 @@ const TILE: usize = VECTORS * LANES;
 /// Bytes of input a chunk of output pixels reads, computed for every channel block before
 /// moving on: it stays in L1/L2 between blocks.
 const CHUNK_INPUT_BYTES: usize = 96 * 1024;
+/// How many tiles ahead a 1×1's input is prefetched (measured here: 96→24 over 400×350
+/// took 14 ms with it, 23–25 without; the other shapes unchanged within the noise).
+const PREFETCH_TILES: usize = 2;
 
 /// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
 /// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s on tract and the
@@ -224,6 +227,7 @@ impl DirectConv {
         }
         let weights = self.packed.as_ptr().add(block * g.in_channels * taps * CHANNELS);
         let xp = x.as_ptr();
+        let prefetch = block == 0 && k == 1;
         for c in 0..g.in_channels {
             for ky in 0..k {
                 let yi = (s * y) as isize + ky as isize - pad;
@@ -231,6 +235,15 @@ impl DirectConv {
                     continue;
                 }
                 let row = (c * in_plane + yi as usize * grids.in_columns) as isize;
+                if prefetch {
+                    // The input rows of the tile after next, on the first channel block's
+                    // pass (the others find them in cache): with up to 192 channel planes
+                    // read at once the hardware prefetchers lose track.
+                    for v in 0..VECTORS * s {
+                        let ahead = row + first_column[0][0] + (s * TILE * PREFETCH_TILES + v * LANES) as isize;
+                        _mm_prefetch::<_MM_HINT_T0>(xp.wrapping_offset(ahead) as *const i8);
+                    }
+                }
                 for kx in 0..k {
                     let w = weights.add(((c * k + ky) * k + kx) * CHANNELS);
                     let mut xv = [_mm512_setzero_ps(); VECTORS];
