@@ -28,7 +28,7 @@ pub struct BenchArgs {
     /// Velodyne `.bin` files, or folders of them; read once, before any timing.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Threads for the network.
+    /// Threads for every stage: voxelizer, sparse first convolutions and network.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: u16,
     /// Timed passes over the frames.

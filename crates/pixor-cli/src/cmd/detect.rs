@@ -51,7 +51,7 @@ pub struct DetectArgs {
     /// Override the model's NMS IoU threshold.
     #[arg(long)]
     nms_iou: Option<f32>,
-    /// Threads for the network.
+    /// Threads for every stage: voxelizer, sparse first convolutions and network.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: u16,
     /// The runtime that computes the network; every other stage is the same Rust code.
