@@ -80,6 +80,14 @@ pub(crate) struct DirectConv {
     relu: bool,
 }
 
+/// Bit for bit, so that NaN weights compare equal to themselves (tract compares ops).
+impl PartialEq for DirectConv {
+    fn eq(&self, other: &Self) -> bool {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        self.geometry == other.geometry && self.relu == other.relu && bits(&self.packed) == bits(&other.packed) && bits(&self.bias) == bits(&other.bias)
+    }
+}
+
 /// Input and output grids of one run, and where a tile's pixels are.
 #[derive(Debug, Clone, Copy)]
 struct Grids {

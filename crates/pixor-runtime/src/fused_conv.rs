@@ -41,29 +41,33 @@ pub(crate) struct ConvUnit {
 #[derive(Debug, Clone)]
 pub(crate) struct FusedConv {
     name: String,
-    in_channels: usize,
-    out_channels: usize,
-    /// 1, or 3 with padding 1 (then only with `direct`).
-    kernel: usize,
-    /// `[out][in][ky][kx]`, BatchNorm folded.
-    weights: Arc<Vec<f32>>,
-    bias: Arc<Vec<f32>>,
-    /// 1 or 2, along both axes.
-    stride: usize,
+    /// Kernel 1, or 3 with padding 1 (then only on [`Kernel::Direct`]); stride 1 or 2.
+    geometry: ConvGeometry,
     residual: bool,
     relu: bool,
-    /// The AVX-512 kernel with the packed weights, where the CPU and the shape allow.
-    direct: Option<Arc<DirectConv>>,
+    kernel: Kernel,
+}
+
+/// What computes the unit.
+#[derive(Debug, Clone)]
+enum Kernel {
+    /// The AVX-512 kernel, with its packed weights: wherever the CPU allows.
+    Direct(Arc<DirectConv>),
+    /// `matrixmultiply`'s sgemm, 1×1 units only: `[out][in]` weights, BatchNorm folded.
+    Sgemm { weights: Arc<Vec<f32>>, bias: Arc<Vec<f32>> },
 }
 
 impl PartialEq for FusedConv {
     fn eq(&self, other: &Self) -> bool {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        (self.name == other.name && self.in_channels == other.in_channels && self.out_channels == other.out_channels)
-            && (self.kernel, self.stride, self.residual, self.relu) == (other.kernel, other.stride, other.residual, other.relu)
-            && self.direct.is_some() == other.direct.is_some()
-            && bits(&self.weights) == bits(&other.weights)
-            && bits(&self.bias) == bits(&other.bias)
+        let same_kernel = match (&self.kernel, &other.kernel) {
+            (Kernel::Direct(a), Kernel::Direct(b)) => a == b,
+            (Kernel::Sgemm { weights: wa, bias: ba }, Kernel::Sgemm { weights: wb, bias: bb }) => bits(wa) == bits(wb) && bits(ba) == bits(bb),
+            _ => false,
+        };
+        (self.name == other.name && self.geometry == other.geometry)
+            && (self.residual, self.relu) == (other.residual, other.relu)
+            && same_kernel
     }
 }
 
@@ -75,10 +79,11 @@ impl Eq for FusedConv {}
 /// 3×3 units are taken only where the CPU runs [`DirectConv`].
 pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
     let Some(graph) = proto.graph.as_ref() else { return Vec::new() };
+    let direct = direct_conv::available();
     let mut claimed: HashSet<&str> = HashSet::new();
     let mut units = Vec::new();
     for conv in &graph.node {
-        if let Some((unit, nodes)) = unit(graph, conv, &claimed) {
+        if let Some((unit, nodes)) = unit(graph, conv, &claimed, direct) {
             claimed.extend(nodes);
             units.push(unit);
         }
@@ -87,11 +92,11 @@ pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
 }
 
 /// The unit starting at `conv`, taking no node of `claimed`, and the names of the Add and
-/// Relu nodes it takes.
-fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&str>) -> Option<(ConvUnit, Vec<&'g str>)> {
+/// Relu nodes it takes; `direct`: whether [`DirectConv`] runs here.
+fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&str>, direct: bool) -> Option<(ConvUnit, Vec<&'g str>)> {
     let (kernel, stride) = if let Some(stride) = [1, 2].into_iter().find(|&s| is_plain_conv(conv, [1, 1], [0; 4], s)) {
         (1, stride as usize)
-    } else if let Some(stride) = [1, 2].into_iter().find(|&s| direct_conv::available() && is_plain_conv(conv, [3, 3], [1; 4], s)) {
+    } else if let Some(stride) = [1, 2].into_iter().find(|&s| direct && is_plain_conv(conv, [3, 3], [1; 4], s)) {
         (3, stride as usize)
     } else {
         return None;
@@ -123,25 +128,13 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
     // The direct kernel wherever the CPU runs it: alone, the narrowing 1×1s (192→48) were
     // a little slower than the sgemm, but over the whole network the direct kernel on every
     // unit was faster (1.23 against 1.32 s at 1 thread).
-    let direct = direct_conv::available()
-        .then(|| DirectConv::new(ConvGeometry { in_channels, out_channels, kernel, stride }, &weights, &bias, relu))
-        .flatten()
-        .map(Arc::new);
-    if kernel == 3 && direct.is_none() {
-        return None;
-    }
-    let op = FusedConv {
-        name: conv.name.clone(),
-        in_channels,
-        out_channels,
-        kernel,
-        direct,
-        weights: Arc::new(weights),
-        bias: Arc::new(bias),
-        stride,
-        residual: residual.is_some(),
-        relu,
+    let geometry = ConvGeometry { in_channels, out_channels, kernel, stride };
+    let kernel = match direct.then(|| DirectConv::new(geometry, &weights, &bias, relu)).flatten() {
+        Some(d) => Kernel::Direct(Arc::new(d)),
+        None if kernel == 1 => Kernel::Sgemm { weights: Arc::new(weights), bias: Arc::new(bias) },
+        None => return None,
     };
+    let op = FusedConv { name: conv.name.clone(), geometry, residual: residual.is_some(), relu, kernel };
     Some((ConvUnit { input: conv.input.first()?.clone(), residual, output, op }, taken))
 }
 
@@ -150,7 +143,7 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
 pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> TractResult<usize> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit).with_context(|| format!("replacing the {0}×{0} unit {1}", unit.op.kernel, unit.op.name))? {
+        if splice_one(model, unit).with_context(|| format!("replacing the {0}×{0} unit {1}", unit.op.geometry.kernel, unit.op.name))? {
             replaced += 1;
         }
     }
@@ -191,13 +184,14 @@ impl Op for FusedConv {
     }
 
     fn info(&self) -> TractResult<Vec<String>> {
-        let kernel = match self.direct {
-            Some(_) => "AVX-512 direct convolution".to_string(),
-            None => format!("matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row"),
+        let kernel = match self.kernel {
+            Kernel::Direct(_) => "AVX-512 direct convolution".to_string(),
+            Kernel::Sgemm { .. } => format!("matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row"),
         };
+        let g = self.geometry;
         Ok(vec![format!(
             "{}→{} {}×{} stride {}, residual {}, relu {}, {kernel}",
-            self.in_channels, self.out_channels, self.kernel, self.kernel, self.stride, self.residual, self.relu
+            g.in_channels, g.out_channels, g.kernel, g.kernel, g.stride, self.residual, self.relu
         )])
     }
 
@@ -209,9 +203,10 @@ impl TypedOp for FusedConv {
 
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
         let shape = inputs[0].shape.as_concrete().with_context(|| format!("{}: the input shape is not concrete", self.name))?;
-        ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == self.in_channels, "{}: input {shape:?}, expected [1, {}, H, W]", self.name, self.in_channels);
-        let grid = self.output_grid(Grid { rows: shape[2], columns: shape[3] });
-        let out = [1, self.out_channels, grid.rows, grid.columns];
+        let g = self.geometry;
+        ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == g.in_channels, "{}: input {shape:?}, expected [1, {}, H, W]", self.name, g.in_channels);
+        let (rows, columns) = g.output_grid((shape[2], shape[3]));
+        let out = [1, g.out_channels, rows, columns];
         if self.residual {
             let r = inputs.get(1).and_then(|f| f.shape.as_concrete()).with_context(|| format!("{}: no concrete residual", self.name))?;
             ensure!(r == out, "{}: residual {r:?}, expected {out:?}", self.name);
@@ -231,13 +226,15 @@ impl EvalOp for FusedConv {
             Some(view) => Some(view.as_slice::<f32>()?),
             None => None,
         };
+        let g = self.geometry;
         let input = Grid { rows: inputs[0].shape()[2], columns: inputs[0].shape()[3] };
-        let output = self.output_grid(input);
-        ensure!(x.len() == self.in_channels * input.rows * input.columns, "{}: input of {} floats for {input:?}", self.name, x.len());
+        let (rows, columns) = g.output_grid((input.rows, input.columns));
+        let output = Grid { rows, columns };
+        ensure!(x.len() == g.in_channels * input.rows * input.columns, "{}: input of {} floats for {input:?}", self.name, x.len());
         // SAFETY: every element is written before the tensor is read: the direct kernel's
         // tiles, like the blocks of `compute_rows`, cover every output pixel of every
         // channel, and sgemm with beta 0 writes its whole C without reading it.
-        let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, self.out_channels, output.rows, output.columns])? };
+        let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, g.out_channels, output.rows, output.columns])? };
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
         let pixels = output.rows * output.columns;
@@ -247,13 +244,16 @@ impl EvalOp for FusedConv {
             Executor::MultiThread(pool) => pool.current_num_threads(),
             Executor::RayonGlobal => rayon::current_num_threads(),
         };
-        let rows_per_group = self.out_channels.div_ceil(groups.max(1));
-        let job = Job { x, residual, input, output };
-        let run = |y: &mut [f32]| match &self.direct {
-            Some(direct) => direct.run((input.rows, input.columns), x, residual, y, groups),
-            None if groups == 1 => self.compute_rows(0, y, &job),
-            None => {
-                y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(g, rows)| self.compute_rows(g * rows_per_group, rows, &job))
+        let run = |y: &mut [f32]| match &self.kernel {
+            Kernel::Direct(direct) => direct.run((input.rows, input.columns), x, residual, y, groups),
+            Kernel::Sgemm { weights, bias } => {
+                let job = Job { x, residual, input, output, weights, bias };
+                if groups <= 1 {
+                    self.compute_rows(0, y, &job)
+                } else {
+                    let rows_per_group = g.out_channels.div_ceil(groups);
+                    y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(i, rows)| self.compute_rows(i * rows_per_group, rows, &job))
+                }
             }
         };
         match executor {
@@ -270,22 +270,18 @@ struct Grid {
     columns: usize,
 }
 
-/// One evaluation's inputs.
+/// One evaluation's inputs on the sgemm path.
 struct Job<'a> {
     x: &'a [f32],
     residual: Option<&'a [f32]>,
     input: Grid,
     output: Grid,
+    /// `[out][in]`, and the bias per output channel.
+    weights: &'a [f32],
+    bias: &'a [f32],
 }
 
 impl FusedConv {
-    /// ONNX's output size; padding `kernel / 2` (0 for the 1×1s, 1 for the 3×3s).
-    fn output_grid(&self, input: Grid) -> Grid {
-        let geometry = ConvGeometry { in_channels: self.in_channels, out_channels: self.out_channels, kernel: self.kernel, stride: self.stride };
-        let (rows, columns) = geometry.output_grid((input.rows, input.columns));
-        Grid { rows, columns }
-    }
-
     /// Output channels `first..` (as many as `rows` holds) for every output pixel: blocks
     /// of [`BLOCK`] contiguous pixels at stride 1, one output row at stride 2 (whose input
     /// pixels are every second one of an input row).
@@ -293,14 +289,14 @@ impl FusedConv {
         let pixels = job.output.rows * job.output.columns;
         let input_pixels = job.input.rows * job.input.columns;
         let count = rows.len() / pixels;
-        let k = self.in_channels;
-        let weights = &self.weights[first * k..(first + count) * k];
+        let k = self.geometry.in_channels;
+        let weights = &job.weights[first * k..(first + count) * k];
         assert!(job.x.len() == k * input_pixels && weights.len() == count * k, "{}: shapes checked by eval", self.name);
         // (first output pixel, pixels, first input pixel, input pixel step) of each block.
-        let blocks: Box<dyn Iterator<Item = (usize, usize, usize, usize)>> = if self.stride == 1 {
+        let blocks: Box<dyn Iterator<Item = (usize, usize, usize, usize)>> = if self.geometry.stride == 1 {
             Box::new((0..pixels).step_by(BLOCK).map(|start| (start, BLOCK.min(pixels - start), start, 1)))
         } else {
-            let (s, columns) = (self.stride, job.output.columns);
+            let (s, columns) = (self.geometry.stride, job.output.columns);
             Box::new((0..job.output.rows).map(move |r| (r * columns, columns, r * s * job.input.columns, s)))
         };
         for (start, block, input_start, step) in blocks {
@@ -323,7 +319,7 @@ impl FusedConv {
             }
             for (r, row) in rows.chunks_exact_mut(pixels).enumerate() {
                 let channel = first + r;
-                let bias = self.bias[channel];
+                let bias = job.bias[channel];
                 let values = &mut row[start..start + block];
                 match job.residual {
                     Some(res) => {
