@@ -8,6 +8,7 @@ use tract_onnx::prelude::Tensor;
 
 use crate::network::{Network, NetworkOutput};
 use crate::sparse_stem::SparseStem;
+use crate::voxelize::VoxelColumns;
 use crate::RuntimeError;
 
 /// The runtime a [`crate::Detector`] runs its network on.
@@ -101,33 +102,43 @@ impl Runner {
         }
     }
 
-    /// Runs on `input`, handing it back for reuse. `cells` are the cells the voxelizer
-    /// wrote, the only ones of `input` that can be non-zero.
-    pub(crate) fn run(&mut self, input: Tensor, cells: impl Iterator<Item = u32>) -> Result<(Tensor, NetworkOutput), RuntimeError> {
+    /// Whether this network reads the voxelizer's columns ([`Self::run_columns`]) rather
+    /// than a dense input tensor ([`Self::run_dense`]): tract with a sparse stem.
+    pub(crate) fn reads_columns(&self) -> bool {
+        matches!(self, Runner::Tract { stem: Some(_), .. })
+    }
+
+    /// Runs on the dense `input`, handing it back for reuse.
+    pub(crate) fn run_dense(&mut self, input: Tensor) -> Result<(Tensor, NetworkOutput), RuntimeError> {
         match self {
             Runner::Tract { network, stem: None, .. } => network.run(input),
-            Runner::Tract { network, stem: Some(stem), .. } => {
-                let (stem, buffer) = &mut **stem;
-                let fresh = buffer.is_none();
-                let mut out = match buffer.take() {
-                    Some(t) => t,
-                    None => Tensor::zero::<f32>(&stem.output_shape()).map_err(|e| RuntimeError::Network(format!("stem output: {e:#}")))?,
-                };
-                {
-                    let mut view = out.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-                    let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-                    stem.run(crate::network::plain_f32(&input), cells, slice, fresh);
-                }
-                let (out, output) = network.run(out)?;
-                *buffer = Some(out);
-                Ok((input, output))
-            }
+            Runner::Tract { stem: Some(_), .. } => Err(RuntimeError::Network("this network's sparse stem reads voxel columns, not a dense tensor".into())),
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(network) => {
-                drop(cells);
                 let output = network.run(crate::network::plain_f32(&input))?;
                 Ok((input, output))
             }
         }
+    }
+
+    /// Runs on the voxelized `columns` (only when [`Self::reads_columns`]).
+    pub(crate) fn run_columns(&mut self, columns: &VoxelColumns) -> Result<NetworkOutput, RuntimeError> {
+        let Runner::Tract { network, stem: Some(stem), .. } = self else {
+            return Err(RuntimeError::Network("this network reads a dense tensor, not voxel columns".into()));
+        };
+        let (stem, buffer) = &mut **stem;
+        let fresh = buffer.is_none();
+        let mut out = match buffer.take() {
+            Some(t) => t,
+            None => Tensor::zero::<f32>(&stem.output_shape()).map_err(|e| RuntimeError::Network(format!("stem output: {e:#}")))?,
+        };
+        {
+            let mut view = out.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            stem.run(columns, slice, fresh);
+        }
+        let (out, output) = network.run(out)?;
+        *buffer = Some(out);
+        Ok(output)
     }
 }

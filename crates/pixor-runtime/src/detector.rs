@@ -1,5 +1,6 @@
 //! The embeddable detector: load a model once, then voxelize → network → decode → NMS per frame.
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -73,8 +74,11 @@ pub struct Detector {
     voxelizer: Voxelizer,
     network: Runner,
     decoder: Decoder,
-    /// The network input, written in place frame after frame.
+    /// The network input, written in place frame after frame (when the network reads a
+    /// dense tensor; with a sparse stem it reads the voxelizer's columns and this stays `None`).
     bev: Option<Tensor>,
+    /// Whether the voxelizer holds a frame's columns (the columns path's `last_input`).
+    has_columns: bool,
     score_threshold: f32,
     nms_iou: f64,
     candidates: Vec<Candidate>,
@@ -118,7 +122,7 @@ impl Detector {
             .thread_name(|i| format!("pixor-{i}"))
             .build()
             .map_err(|e| RuntimeError::Options(format!("cannot start {threads} thread(s): {e}")))?;
-        Ok(Detector { voxelizer, network, decoder, bev: None, score_threshold, nms_iou, candidates: Vec::new(), config, pool: Arc::new(pool) })
+        Ok(Detector { voxelizer, network, decoder, bev: None, has_columns: false, score_threshold, nms_iou, candidates: Vec::new(), config, pool: Arc::new(pool) })
     }
 
     pub fn config(&self) -> &DetectorConfig {
@@ -147,9 +151,18 @@ impl Detector {
         &self.candidates
     }
 
-    /// The input tensor of the last frame (exactly what the network got), if any.
-    pub fn last_input(&self) -> Option<&[f32]> {
-        self.bev.as_ref().map(crate::network::plain_f32)
+    /// The input tensor of the last frame (exactly what the network got, or, when the
+    /// network reads the voxel columns, the dense tensor they stand for), if any.
+    pub fn last_input(&self) -> Option<Cow<'_, [f32]>> {
+        if self.network.reads_columns() {
+            self.has_columns.then(|| {
+                let mut bev = vec![0.0; self.voxelizer.tensor_len()];
+                self.voxelizer.columns().write_into(&mut bev);
+                Cow::Owned(bev)
+            })
+        } else {
+            self.bev.as_ref().map(|t| Cow::Borrowed(crate::network::plain_f32(t)))
+        }
     }
 
     /// The reused input tensor, or a fresh zero one on the first frame (or after a
@@ -174,15 +187,24 @@ impl Detector {
 
     fn detect_in_pool(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
         let t0 = Instant::now();
-        let mut bev = self.input_buffer()?;
-        let voxel_stats = {
-            let mut view = bev.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-            let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-            self.voxelizer.voxelize(points, slice)?
+        let (voxel_stats, t1, maps) = if self.network.reads_columns() {
+            self.has_columns = false;
+            let stats = self.voxelizer.voxelize_columns(points)?;
+            self.has_columns = true;
+            let t1 = Instant::now();
+            (stats, t1, self.network.run_columns(&self.voxelizer.columns())?)
+        } else {
+            let mut bev = self.input_buffer()?;
+            let stats = {
+                let mut view = bev.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                self.voxelizer.voxelize(points, slice)?
+            };
+            let t1 = Instant::now();
+            let (bev, maps) = self.network.run_dense(bev)?;
+            self.bev = Some(bev);
+            (stats, t1, maps)
         };
-        let t1 = Instant::now();
-        let (bev, maps) = self.network.run(bev, self.voxelizer.last_point_cells())?;
-        self.bev = Some(bev);
         let t2 = Instant::now();
         self.decoder.decode(maps.cls(), maps.reg(), self.score_threshold, &mut self.candidates);
         let boxes: Vec<BevBox> = self.candidates.iter().map(|c| c.bbox).collect();

@@ -2,11 +2,12 @@
 //!
 //! A [`Detector`] loads an ONNX model written by `pixor export` and reads everything
 //! else it needs from the model's `pixor.config` metadata ([`model`]). Per frame it
-//! voxelizes the sweep into a reused input tensor ([`voxelize`]), runs the network with
-//! tract at a concrete input shape ([`network`]), reads boxes off the cells that score
-//! above the threshold ([`decode`]) and keeps the best by exact oriented-box NMS
-//! (`pixor_geometry`). On the tract path the first convolutions run sparse
-//! ([`sparse_stem`]) and the other convolution units on the runtime's own kernels
+//! voxelizes the sweep ([`voxelize`]), runs the network with tract at a concrete input
+//! shape ([`network`]), reads boxes off the cells that score above the threshold
+//! ([`decode`]) and keeps the best by exact oriented-box NMS (`pixor_geometry`). On the
+//! tract path the first convolutions run sparse ([`sparse_stem`]), reading the
+//! voxelizer's occupied columns instead of a dense input tensor, and the other
+//! convolution units on the runtime's own kernels
 //! (AVX-512 direct convolutions where the CPU has them), all derived from the graph at
 //! load time: the ONNX file stays the standard network.
 //!

@@ -6,7 +6,9 @@
 //! cell border (by bit manipulation), −0.0, subnormals, ±f32::MAX, ±3e38, ±inf and NaN.
 //! The reused buffer is where incremental clearing can leave a stale 1.0 or mean behind,
 //! so sequences mix large and empty frames, swap in fresh zeroed buffers and interleave
-//! a refused wrong-length call, which must leave the voxelizer's state as it was.
+//! a refused wrong-length call, which must leave the voxelizer's state as it was, and
+//! columns-only calls (the sparse stem's input, expanded here to a tensor), which must
+//! leave the buffer alone and not upset what the next dense call clears.
 
 use std::collections::HashSet;
 
@@ -148,6 +150,9 @@ struct Frame {
     fresh_buffer: bool,
     /// First try a one-float-short buffer, which must be refused without side effects.
     refused_call_first: bool,
+    /// Voxelized into columns only (the sparse stem's input), leaving the reused buffer
+    /// as the last dense call wrote it, which the next dense call must still clear right.
+    columns_only: bool,
 }
 
 fn frame() -> impl Strategy<Value = Frame> {
@@ -157,13 +162,15 @@ fn frame() -> impl Strategy<Value = Frame> {
         any::<u64>(),
         prop::bool::weighted(0.2),
         prop::bool::weighted(0.2),
+        prop::bool::weighted(0.3),
     )
-        .prop_map(|(picked, bulk, bulk_seed, fresh_buffer, refused_call_first)| Frame {
+        .prop_map(|(picked, bulk, bulk_seed, fresh_buffer, refused_call_first, columns_only)| Frame {
             picked,
             bulk,
             bulk_seed,
             fresh_buffer,
             refused_call_first,
+            columns_only,
         })
 }
 
@@ -298,13 +305,29 @@ fn check_config_sequence(config: &DetectorConfig, frames: &[Frame], pools: &[ray
         if frame.fresh_buffer {
             bev = vec![0.0f32; voxelizer.tensor_len()];
         }
-        let stats = match pools.get(k % pools.len().max(1)) {
-            Some(pool) => pool.install(|| voxelizer.voxelize(&points, &mut bev)),
-            None => voxelizer.voxelize(&points, &mut bev),
-        }
-        .unwrap();
         let naive = voxelize_naive(&config, &points).unwrap();
-        assert_same_bits(&label, voxelizer.shape(), &bev, &naive)?;
+        let pool = pools.get(k % pools.len().max(1));
+        let in_pool = |f: &mut (dyn FnMut() -> Result<VoxelStats, VoxelizeError> + Send)| match pool {
+            Some(pool) => pool.install(f),
+            None => f(),
+        };
+        let stats = if frame.columns_only {
+            let before = bev.clone();
+            let stats = in_pool(&mut || voxelizer.voxelize_columns(&points)).unwrap();
+            prop_assert!(bev == before, "{}: a columns-only call left the buffer alone", label);
+            let columns = voxelizer.columns();
+            let cells: HashSet<u32> = columns.iter().map(|c| c.cell()).collect();
+            prop_assert_eq!(cells.len(), columns.len(), "{}: each column once", label);
+            prop_assert_eq!(columns.len(), stats.occupied_columns, "{}: columns", label);
+            let mut expanded = vec![0.0f32; voxelizer.tensor_len()];
+            columns.write_into(&mut expanded);
+            assert_same_bits(&format!("{label} (columns)"), voxelizer.shape(), &expanded, &naive)?;
+            stats
+        } else {
+            let stats = in_pool(&mut || voxelizer.voxelize(&points, &mut bev)).unwrap();
+            assert_same_bits(&label, voxelizer.shape(), &bev, &naive)?;
+            stats
+        };
         prop_assert_eq!(stats, contract_stats(&config, &points), "{}: stats", label);
     }
     Ok(())

@@ -130,7 +130,7 @@ impl Batch<'_> {
         if let Some(dir) = &self.args.dump {
             let config = self.detector.config();
             let (h, w) = config.output_hw();
-            write_npy(&dir.join(format!("{frame}.bev.npy")), &config.input_shape, self.detector.last_input().unwrap_or(&[]))?;
+            write_npy(&dir.join(format!("{frame}.bev.npy")), &config.input_shape, &self.detector.last_input().unwrap_or_default())?;
             write_npy(&dir.join(format!("{frame}.cls.npy")), &[1, 1, h, w], maps.cls())?;
             write_npy(&dir.join(format!("{frame}.reg.npy")), &[1, 6, h, w], maps.reg())?;
         }

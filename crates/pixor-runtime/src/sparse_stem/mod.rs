@@ -21,6 +21,8 @@ use pixor_config::DetectorConfig;
 use rayon::prelude::*;
 use tract_onnx::pb;
 
+use crate::voxelize::VoxelColumns;
+
 use activity::Activity;
 use pattern::StemLayer;
 
@@ -116,13 +118,12 @@ impl SparseStem {
         self.layers.len()
     }
 
-    /// Writes the stem's output for `bev` (NCHW) into `out` (NCHW, [`Self::output_shape`]),
-    /// reading only the `cells` that can be non-zero (duplicates allowed). `out` must be
-    /// the buffer the previous call wrote, or `fresh`.
-    pub fn run(&mut self, bev: &[f32], cells: impl Iterator<Item = u32>, out: &mut [f32], fresh: bool) {
+    /// Writes the stem's output for the voxelized `columns` into `out` (NCHW,
+    /// [`Self::output_shape`]). `out` must be the buffer the previous call wrote, or `fresh`.
+    pub fn run(&mut self, columns: &VoxelColumns, out: &mut [f32], fresh: bool) {
         let plane = self.rows * self.columns;
         let last = self.layers.len() - 1;
-        self.gather(bev, cells, plane);
+        self.gather(columns);
         if fresh {
             for (o, p) in out.chunks_mut(plane).enumerate() {
                 p.fill(self.background[last][o]);
@@ -165,19 +166,21 @@ impl SparseStem {
         }
     }
 
-    /// The occupied columns and their non-zero channels.
-    fn gather(&mut self, bev: &[f32], cells: impl Iterator<Item = u32>, plane: usize) {
+    /// The occupied columns and their non-zero channels, in increasing channel order as
+    /// a dense column would give them.
+    fn gather(&mut self, columns: &VoxelColumns) {
         self.occupied.clear();
         self.values.clear();
-        let channels = self.layers[0].in_channels;
-        for cell in cells {
-            if self.slots[cell as usize] != 0 {
-                continue;
-            }
+        let reflectance = columns.reflectance_channel() as u32;
+        for column in columns.iter() {
             let start = self.values.len() as u32;
-            self.values.extend((0..channels).map(|c| (c as u32, bev[c * plane + cell as usize])).filter(|&(_, v)| v != 0.0));
-            self.occupied.push((cell, start, self.values.len() as u32));
-            self.slots[cell as usize] = self.occupied.len() as u32;
+            self.values.extend(column.flag_channels().map(|c| (c as u32, 1.0)));
+            let mean = column.mean_reflectance();
+            if mean != 0.0 {
+                self.values.push((reflectance, mean));
+            }
+            self.occupied.push((column.cell(), start, self.values.len() as u32));
+            self.slots[column.cell() as usize] = self.occupied.len() as u32;
         }
     }
 

@@ -1,49 +1,115 @@
-//! A frame's occupied BEV columns: found in file order, then written plane by plane.
+//! A frame's occupied BEV columns: gathered in parallel over bands of cells, then
+//! written into the dense tensor plane by plane (or read as they are, see [`super::view`]).
 //!
 //! A column gathers which flag channels its points mark (a bit mask) and the f64 sum of
 //! their reflectances, added in file order as the reference does, so that its mean is
-//! bit-identical. A cell-to-column table (4 B a cell, all zero between frames) finds a
-//! point's column. Writing then runs in parallel over groups of whole planes, each a
-//! contiguous slice of the tensor: the group clears what the previous frame's columns
-//! wrote in its planes and writes this frame's. A frame has far fewer columns than
-//! points (about 14 thousand against 63 thousand kept points on a KITTI sweep), so each
-//! group reading all the masks is cheap.
+//! bit-identical. That order is why the points are split among threads by the cell they
+//! fall in and not by their place in the file: a band is a range of cells (`iy * W + ix`),
+//! its bounds quantiles of a sample of the frame's kept cells so that bands hold about as
+//! many points, and one task reads all kept points in file order and takes its band's.
+//! A cell-to-column table (4 B a cell, all zero between frames) finds a point's column;
+//! each band owns its slice of it. Writing the dense tensor runs in parallel over groups
+//! of whole planes, each a contiguous slice: a group clears what the frame written
+//! before put in its planes and writes this frame's.
 
 use std::collections::TryReserveError;
 
 use rayon::prelude::*;
 
-use super::classify::{KeptPoint, CHUNK};
+use super::classify::KeptPoints;
 
+/// A column as gathered: its cell, point count, reflectance sum and, when the flag
+/// channels fit one word, its mask.
 #[derive(Debug, Clone, Copy, Default)]
-struct Column {
-    cell: u32,
-    count: u32,
-    sum: f64,
+pub(super) struct Entry {
+    pub sum: f64,
+    /// The mask when `words == 1`; unused otherwise.
+    pub mask: u64,
+    pub count: u32,
+    pub cell: u32,
 }
 
-/// Occupied columns in the order their first point came, and their channel masks.
+/// One band's columns in the order their first point came. The vectors are longer than
+/// `len` (room for as many columns as the band may have), so that a point starting a new
+/// column writes it in place.
 #[derive(Debug, Default)]
-struct ColumnSet {
-    columns: Vec<Column>,
-    /// `words` u64 per column: bit `s % 64` of word `s / 64` set where slot `s` is marked.
-    masks: Vec<u64>,
+pub(super) struct ColumnSet {
+    pub len: usize,
+    pub entries: Vec<Entry>,
+    /// `words` u64 per column when `words > 1` (empty otherwise): bit `s % 64` of word
+    /// `s / 64` set where slot `s` is marked.
+    pub masks: Vec<u64>,
+}
+
+/// One occupied column of a frame.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Column<'a> {
+    pub cell: u32,
+    pub count: u32,
+    pub sum: f64,
+    pub mask: &'a [u64],
 }
 
 impl ColumnSet {
-    fn iter(&self, words: usize) -> impl Iterator<Item = (&Column, &[u64])> {
-        self.columns.iter().zip(self.masks.chunks_exact(words))
+    fn iter(&self, words: usize) -> impl Iterator<Item = Column<'_>> + Clone {
+        self.entries[..self.len].iter().enumerate().map(move |(i, e)| {
+            let mask = if words == 1 { std::slice::from_ref(&e.mask) } else { &self.masks[i * words..(i + 1) * words] };
+            Column { cell: e.cell, count: e.count, sum: e.sum, mask }
+        })
+    }
+
+    /// Room for `columns` columns of `words` words, kept once grown.
+    fn reserve(&mut self, columns: usize, words: usize) -> Result<(), TryReserveError> {
+        if self.entries.len() < columns {
+            self.entries.try_reserve_exact(columns - self.entries.len())?;
+            self.entries.resize(columns, Entry::default());
+        }
+        let mask_words = if words == 1 { 0 } else { columns * words };
+        if self.masks.len() < mask_words {
+            self.masks.try_reserve_exact(mask_words - self.masks.len())?;
+            self.masks.resize(mask_words, 0);
+        }
+        Ok(())
     }
 }
 
+/// A frame's columns, band after band.
+#[derive(Debug, Default)]
+pub(super) struct Frame {
+    pub bands: Vec<ColumnSet>,
+}
+
+impl Frame {
+    pub fn iter(&self, words: usize) -> impl Iterator<Item = Column<'_>> + Clone {
+        self.bands.iter().flat_map(move |b| b.iter(words))
+    }
+
+    pub fn len(&self) -> usize {
+        self.bands.iter().map(|b| b.len).sum()
+    }
+}
+
+/// The most bands a frame is split into: each band scans all kept points, and its
+/// scratch is as long as they are.
+const MAX_BANDS: usize = 8;
+
+/// Kept cells sampled to place the band bounds: enough for bands within a few percent.
+const BAND_SAMPLE: usize = 512;
+
 #[derive(Debug)]
 pub(super) struct Columns {
-    /// Per cell, 1 + its column's index this frame, or 0.
+    /// Per cell, 1 + its column's index in its band's set this frame, or 0.
     column_of_cell: Vec<u32>,
     /// u64 words of one column's mask: the flag channels over 64, rounded up.
-    words: usize,
-    current: ColumnSet,
-    previous: ColumnSet,
+    pub words: usize,
+    frames: [Frame; 2],
+    /// `frames[latest]` is the last frame gathered.
+    latest: usize,
+    /// `frames[in_dense]` is the frame the last dense write left in its buffer, which the
+    /// next dense write clears; gathering never writes into it.
+    in_dense: usize,
+    bounds: Vec<u32>,
+    sample: Vec<u32>,
 }
 
 impl Columns {
@@ -51,41 +117,78 @@ impl Columns {
         let mut column_of_cell = Vec::new();
         column_of_cell.try_reserve_exact(cells)?;
         column_of_cell.resize(cells, 0);
-        let (current, previous) = (ColumnSet::default(), ColumnSet::default());
-        Ok(Columns { column_of_cell, words: flag_channels.div_ceil(64), current, previous })
+        let frames = [Frame::default(), Frame::default()];
+        Ok(Columns { column_of_cell, words: flag_channels.div_ceil(64), frames, latest: 0, in_dense: 1, bounds: Vec::new(), sample: Vec::new() })
     }
 
-    /// Room for a frame of `points` points (it has no more columns than that).
-    pub fn reserve(&mut self, points: usize) -> Result<(), TryReserveError> {
-        let most = points.min(self.column_of_cell.len());
-        let ColumnSet { columns, masks } = &mut self.current;
-        // What the set holds is two frames old (sets swap each frame) and not needed.
-        columns.clear();
-        masks.clear();
-        columns.try_reserve(most)?;
-        masks.try_reserve(most * self.words)
+    /// The last frame gathered.
+    pub fn latest(&self) -> &Frame {
+        &self.frames[self.latest]
     }
 
-    /// The occupied columns of the last frame written.
-    pub fn last_cells(&self) -> impl Iterator<Item = u32> + '_ {
-        self.previous.columns.iter().map(|c| c.cell)
+    /// Finds the columns of the kept points (see [`KeptPoints::chunks`]); returns their
+    /// number. On an allocation failure the frame is left empty.
+    pub fn gather(&mut self, kept: &KeptPoints) -> Result<usize, TryReserveError> {
+        let target = 1 - self.in_dense;
+        self.latest = target;
+        let bands = rayon::current_num_threads().clamp(1, MAX_BANDS);
+        self.place_bounds(kept, bands);
+        let Columns { column_of_cell, words, frames, bounds, .. } = self;
+        let words = *words;
+        let frame = &mut frames[target];
+        let bands = bounds.len() - 1;
+        frame.bands.resize_with(bands, ColumnSet::default);
+        frame.bands.iter_mut().for_each(|set| set.len = 0);
+        // A band has no more columns than kept points, nor than cells.
+        for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
+            set.reserve(kept.len().min((bound[1] - bound[0]) as usize), words)?;
+        }
+        let mut jobs = Vec::with_capacity(bands);
+        let mut table = &mut column_of_cell[..];
+        for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
+            let (mine, rest) = std::mem::take(&mut table).split_at_mut((bound[1] - bound[0]) as usize);
+            table = rest;
+            jobs.push((bound[0], mine, set));
+        }
+        jobs.into_par_iter().for_each(|(first, table, set)| gather_band(kept, first, table, set, words));
+        Ok(frame.len())
     }
 
-    /// Finds this frame's columns from the kept points (chunk i's are the first
-    /// `kept_per_chunk[i]` of `kept[i * CHUNK..]`), clears the previous frame's cells in
-    /// `bev` and writes this frame's; returns the number of occupied columns.
-    pub fn write_frame(&mut self, kept: &[KeptPoint], kept_per_chunk: &[usize], bev: &mut [f32], cells: usize) -> usize {
-        self.gather(kept, kept_per_chunk);
+    /// Band bounds into `self.bounds`: `bands + 1` cells from 0 to the grid's end, the
+    /// inner ones at quantiles of a sample of the kept cells (one band if none is kept).
+    fn place_bounds(&mut self, kept: &KeptPoints, bands: usize) {
+        let cells = self.column_of_cell.len() as u32;
+        self.bounds.clear();
+        self.bounds.push(0);
+        let total = kept.len();
+        if bands > 1 && total > 0 {
+            let step = total.div_ceil(BAND_SAMPLE);
+            self.sample.clear();
+            // Every step-th kept point, counted across the chunks.
+            let mut offset = 0;
+            for chunk in kept.chunks() {
+                self.sample.extend(chunk.cells.iter().skip((step - offset % step) % step).step_by(step));
+                offset += chunk.cells.len();
+            }
+            self.sample.sort_unstable();
+            let n = self.sample.len();
+            self.bounds.extend((1..bands).map(|b| self.sample[b * n / bands]));
+        }
+        self.bounds.push(cells);
+    }
+
+    /// Clears the cells of the frame last written into `bev` and writes the latest frame's.
+    pub fn write_dense(&mut self, bev: &mut [f32], cells: usize) {
         let words = self.words;
         let reflectance_plane = bev.len() / cells - 1;
         let planes_per_task = (reflectance_plane + 1).div_ceil(rayon::current_num_threads().max(1));
-        let (current, previous) = (&self.current, &self.previous);
+        let (old, new) = (&self.frames[self.in_dense], &self.frames[self.latest]);
         bev.par_chunks_mut(planes_per_task * cells).enumerate().for_each(|(task, group)| {
             let first = task * planes_per_task;
             let planes = first..first + group.len() / cells;
-            for (set, flag) in [(previous, 0.0), (current, 1.0)] {
-                for (column, mask) in set.iter(words) {
-                    for plane in set_bits(mask, planes.clone()) {
+            for (frame, flag) in [(old, 0.0), (new, 1.0)] {
+                for column in frame.iter(words) {
+                    for plane in set_bits(column.mask, planes.clone()) {
                         group[(plane - first) * cells + column.cell as usize] = flag;
                     }
                     if planes.contains(&reflectance_plane) {
@@ -95,40 +198,52 @@ impl Columns {
                 }
             }
         });
-        for column in &self.current.columns {
-            self.column_of_cell[column.cell as usize] = 0;
-        }
-        std::mem::swap(&mut self.current, &mut self.previous);
-        self.previous.columns.len()
+        self.in_dense = self.latest;
     }
+}
 
-    fn gather(&mut self, kept: &[KeptPoint], kept_per_chunk: &[usize]) {
-        let Columns { column_of_cell, words, current: ColumnSet { columns, masks }, .. } = self;
-        let words = *words;
-        columns.clear();
-        masks.clear();
-        for (chunk, &n) in kept.chunks(CHUNK).zip(kept_per_chunk) {
-            for point in &chunk[..n] {
-                let entry = &mut column_of_cell[point.cell as usize];
-                if *entry == 0 {
-                    // Within the capacity `reserve` made: no allocation here.
-                    columns.push(Column { cell: point.cell, count: 0, sum: 0.0 });
-                    masks.extend(std::iter::repeat_n(0, words));
-                    *entry = columns.len() as u32;
+/// One band's columns: the kept points whose cell is in `first..first + table.len()`, in
+/// file order. `table` is the band's slice of the cell-to-column table, zero on entry
+/// and on return; `set` has room for a column per kept point.
+fn gather_band(kept: &KeptPoints, first: u32, table: &mut [u32], set: &mut ColumnSet, words: usize) {
+    let len = table.len() as u32;
+    let mut next = 0usize;
+    let entries = &mut set.entries;
+    for chunk in kept.chunks() {
+        for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
+            let local = cell.wrapping_sub(first);
+            if local >= len {
+                continue;
+            }
+            let entry = &mut table[local as usize];
+            if *entry == 0 {
+                entries[next] = Entry { sum: 0.0, mask: 0, count: 0, cell };
+                if words > 1 {
+                    set.masks[next * words..(next + 1) * words].fill(0);
                 }
-                let index = *entry as usize - 1;
-                let column = &mut columns[index];
-                column.sum += f64::from(point.reflectance);
-                column.count += 1;
-                masks[index * words + point.slot as usize / 64] |= 1 << (point.slot % 64);
+                next += 1;
+                *entry = next as u32;
+            }
+            let index = *entry as usize - 1;
+            let column = &mut entries[index];
+            column.sum += f64::from(reflectance);
+            column.count += 1;
+            if words == 1 {
+                column.mask |= 1 << slot;
+            } else {
+                set.masks[index * words + slot as usize / 64] |= 1 << (slot % 64);
             }
         }
+    }
+    set.len = next;
+    for column in &set.entries[..next] {
+        table[(column.cell - first) as usize] = 0;
     }
 }
 
 /// The set bits of `mask` that lie in `range`, in increasing order.
 #[inline(always)]
-fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
+pub(super) fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
     let words = range.start / 64..range.end.div_ceil(64).min(mask.len());
     words.flat_map(move |w| {
         let mut bits = mask[w] & word_range_mask(w, &range);

@@ -20,12 +20,15 @@
 //!   dropped. The last channel is the mean reflectance of the column's kept points,
 //!   summed in f64 in file order, divided in f64 by their count, stored as f32.
 //!
-//! [`Voxelizer`] is the fast path: points classified in parallel chunks (SSE4.1 where
-//! the CPU has it) into a compact list of kept points; their columns found in one pass in
-//! file order (so each column's sum keeps that order); then flags and means written in
-//! parallel over groups of planes. It keeps the previous frame's columns to clear only
-//! the cells it wrote, so a reused tensor is never zeroed as a whole, and nothing is
-//! sorted. [`voxelize_naive`] is a straightforward per-point second implementation.
+//! [`Voxelizer`] is the fast path: points classified in parallel chunks (AVX-512 or
+//! SSE4.1 where the CPU has them) into a compact list of kept points; their columns
+//! gathered in parallel over bands of cells, each band reading the list in file order
+//! (so each column's sum keeps that order). [`Voxelizer::voxelize_columns`] stops there:
+//! the sparse stem reads the columns ([`VoxelColumns`]) and no dense tensor is written.
+//! [`Voxelizer::voxelize`] also writes the dense tensor, in parallel over groups of
+//! planes, clearing only the cells it wrote the time before, so a reused tensor is never
+//! zeroed as a whole; nothing is sorted but a few hundred sampled cells. [`voxelize_naive`]
+//! is a straightforward per-point second implementation.
 //!
 //! [`OutOfRange::Channels`]: pixor_config::OutOfRange::Channels
 //! [`OutOfRange::Drop`]: pixor_config::OutOfRange::Drop
@@ -34,16 +37,18 @@ mod classify;
 mod columns;
 mod grid;
 mod naive;
+mod view;
 
 use std::collections::TryReserveError;
 
 use pixor_config::{ConfigError, DetectorConfig};
 
-use classify::{KeptPoint, CHUNK};
+use classify::KeptPoints;
 use columns::Columns;
 use grid::Grid;
 
 pub use naive::voxelize_naive;
+pub use view::{OccupiedColumn, VoxelColumns};
 
 #[derive(Debug, thiserror::Error)]
 pub enum VoxelizeError {
@@ -79,14 +84,11 @@ pub struct VoxelStats {
 }
 
 /// A voxelizer for one configuration, reused across frames: once its scratch has grown
-/// to the largest cloud seen (which takes two frames of that size, as the current and
-/// previous frames' column lists swap), a frame allocates nothing.
+/// to the largest cloud seen, a frame allocates nothing but a few bytes for its tasks.
 #[derive(Debug)]
 pub struct Voxelizer {
     grid: Grid,
-    /// Per chunk of the current frame's points, its kept points at the front of its stretch.
-    kept: Vec<KeptPoint>,
-    kept_per_chunk: Vec<usize>,
+    kept: KeptPoints,
     columns: Columns,
 }
 
@@ -106,7 +108,7 @@ impl Voxelizer {
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
         let grid = Grid::from_config(config)?;
         let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column indices", grid.cells()))?;
-        Ok(Voxelizer { grid, kept: Vec::new(), kept_per_chunk: Vec::new(), columns })
+        Ok(Voxelizer { grid, kept: KeptPoints::default(), columns })
     }
 
     /// Elements of the tensor, `C * H * W`.
@@ -133,25 +135,23 @@ impl Voxelizer {
                 shape: self.shape(),
             });
         }
+        let stats = self.voxelize_columns(points)?;
+        self.columns.write_dense(bev, self.grid.cells());
+        Ok(stats)
+    }
+
+    /// Voxelizes `points` into occupied columns only ([`Self::columns`]), writing no
+    /// tensor: what the sparse stem reads. A buffer [`Self::voxelize`] wrote before
+    /// stays as it was and is still cleared right by the next [`Self::voxelize`].
+    pub fn voxelize_columns(&mut self, points: &[[f32; 4]]) -> Result<VoxelStats, VoxelizeError> {
         let n = points.len();
         // Per-column point counts are u32.
         if u32::try_from(n).is_err() {
             return Err(VoxelizeError::TooManyPoints { points: n });
         }
-        let chunks = n.div_ceil(CHUNK);
-        self.kept.try_reserve(n.saturating_sub(self.kept.len())).map_err(allocation("kept points", n))?;
-        self.kept_per_chunk.try_reserve(chunks.saturating_sub(self.kept_per_chunk.len())).map_err(allocation("chunk counts", chunks))?;
-        self.columns.reserve(n).map_err(allocation("occupied columns", n))?;
-
-        let grid = self.grid;
-        // Grown to the largest frame so far and never shrunk: a frame only overwrites.
-        if self.kept.len() < n {
-            self.kept.resize(n, KeptPoint::default());
-        }
-        self.kept_per_chunk.resize(chunks, 0);
-        let tally = classify::classify_all(&grid, points, &mut self.kept[..n], &mut self.kept_per_chunk);
-        let occupied_columns = self.columns.write_frame(&self.kept[..n], &self.kept_per_chunk, bev, grid.cells());
-
+        self.kept.reserve(n).map_err(allocation("kept points", n))?;
+        let tally = self.kept.classify(&self.grid, points);
+        let occupied_columns = self.columns.gather(&self.kept).map_err(allocation("occupied columns", n))?;
         Ok(VoxelStats {
             points: n,
             non_finite: tally.non_finite,
@@ -161,10 +161,10 @@ impl Voxelizer {
         })
     }
 
-    /// The BEV cells (`iy * W + ix`) the last successful call wrote a point into, each
-    /// once, in the file order of their first point: every cell of the tensor that can be
-    /// non-zero is among them.
-    pub fn last_point_cells(&self) -> impl Iterator<Item = u32> + '_ {
-        self.columns.last_cells()
+    /// The occupied columns of the last successful call: every cell of its tensor that
+    /// can be non-zero, and the values there.
+    pub fn columns(&self) -> VoxelColumns<'_> {
+        VoxelColumns { frame: self.columns.latest(), words: self.columns.words, flag_channels: self.grid.flag_channels(), cells: self.grid.cells() }
     }
 }
+

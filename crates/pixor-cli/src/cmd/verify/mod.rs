@@ -7,7 +7,6 @@
 mod reference;
 mod report;
 
-use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -106,11 +105,12 @@ impl Pipelines {
                 return report;
             }
         };
-        let input = self.tract.last_input().unwrap_or(&[]);
+        let mut ours_bev = self.tract.last_input().unwrap_or_default();
+        // Also checks the columns tract's stem read against the dense tensor onnxruntime read.
+        let same_input = same_bits(&ours_bev, &self.ort.last_input().unwrap_or_default());
         let shape = self.tract.config().input_shape;
         match self.reference.voxelize(path) {
             Ok(expected) => {
-                let mut ours_bev = Cow::Borrowed(input);
                 if self.fault == Some(Stage::Voxels) {
                     flip_first_occupied(ours_bev.to_mut());
                 }
@@ -121,7 +121,6 @@ impl Pipelines {
         if self.fault == Some(Stage::Network) {
             perturb_peak(&mut ours_maps.cls);
         }
-        let same_input = same_bits(input, self.ort.last_input().unwrap_or(&[]));
         let (cls, reg) = (compare_map("cls", &ours_maps.cls, &theirs_maps.cls), compare_map("reg", &ours_maps.reg, &theirs_maps.reg));
         let network_ok = same_input && cls.ok && reg.ok;
         report.network = Some(NetworkReport { same_input, cls, reg, ok: network_ok });
