@@ -84,7 +84,7 @@ pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
     let total = median(&mut totals);
     let model = plan.model();
     let mut rows: Vec<(Duration, usize)> = per_node.iter_mut().map(|(&id, v)| (median(v), id)).collect();
-    rows.sort_by(|a, b| b.0.cmp(&a.0));
+    rows.sort_by_key(|r| std::cmp::Reverse(r.0));
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     println!(
         "profile: {} on frame {}, {} thread(s), median of {} runs: {:.0} ms",
@@ -106,7 +106,7 @@ pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
         *by_op.entry(model.node(id).op.name().to_string()).or_default() += d;
     }
     let mut by_op: Vec<_> = by_op.into_iter().collect();
-    by_op.sort_by(|a, b| b.1.cmp(&a.1));
+    by_op.sort_by_key(|o| std::cmp::Reverse(o.1));
     println!("\nby operator:");
     for (op, d) in by_op.iter().take(12) {
         println!("{:>9.1} {:>5.1}%  {op}", ms(*d), 100.0 * d.as_secs_f64() / total.as_secs_f64());
