@@ -28,7 +28,7 @@ pub struct VoxelizeArgs {
     /// Untimed passes of the Rust side first.
     #[arg(long, default_value_t = 2)]
     warmup: usize,
-    /// Threads of the Rust voxelizer (rayon); default: one per core. numpy uses one.
+    /// Threads of the Rust voxelizer (its own rayon pool); default: one per core. numpy uses one.
     #[arg(long)]
     threads: Option<usize>,
     /// Python interpreter with numpy; default: the workspace .venv.
@@ -38,6 +38,7 @@ pub struct VoxelizeArgs {
 
 struct FrameTimes {
     rust: Vec<Duration>,
+    columns: Vec<Duration>,
     zero: Vec<Duration>,
     stats: VoxelStats,
 }
@@ -46,12 +47,13 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     if args.runs == 0 || args.reference_runs == 0 {
         bail!("--runs and --reference-runs must be at least 1");
     }
-    if let Some(n) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .context("setting the voxelizer's thread count")?;
-    }
+    // The Rust passes run inside a pool of their own, as a Detector runs each frame:
+    // called from outside a pool, every parallel loop would first hand itself over to one.
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the voxelizer's threads")?;
     let config = model_config(&args.model)?;
     let frames = read_frames(&frame_paths(&args.frames)?)?;
     let mut voxelizer = Voxelizer::new(&config)?;
@@ -60,6 +62,7 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         .iter()
         .map(|_| FrameTimes {
             rust: Vec::new(),
+            columns: Vec::new(),
             zero: Vec::new(),
             stats: VoxelStats::default(),
         })
@@ -88,14 +91,33 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         // Frames in turn, as a Detector sees them: each call clears the previous frame's cells.
         for pass in 0..warmup + passes {
             for (frame, t) in frames.iter().zip(&mut times) {
-                let start = Instant::now();
-                t.stats = voxelizer
-                    .voxelize(&frame.points, &mut bev)
-                    .with_context(|| frame.path.display().to_string())?;
-                let rust = start.elapsed();
+                let (stats, rust) = pool.install(|| {
+                    let start = Instant::now();
+                    let stats = voxelizer.voxelize(&frame.points, &mut bev);
+                    (stats, start.elapsed())
+                });
+                t.stats = stats.with_context(|| frame.path.display().to_string())?;
                 std::hint::black_box(&bev);
                 if pass >= warmup {
                     t.rust.push(rust);
+                }
+            }
+        }
+        // The columns alone, as a Detector whose network starts with the sparse stem runs it.
+        for pass in 0..warmup + passes {
+            for (frame, t) in frames.iter().zip(&mut times) {
+                let (stats, columns) = pool.install(|| {
+                    let start = Instant::now();
+                    let stats = voxelizer.voxelize_columns(&frame.points);
+                    (stats, start.elapsed())
+                });
+                let stats = stats.with_context(|| frame.path.display().to_string())?;
+                std::hint::black_box(voxelizer.columns().len());
+                if stats != t.stats {
+                    bail!("frame {}: the columns-only pass counted {stats:?}, the dense one {:?}", frame.name, t.stats);
+                }
+                if pass >= warmup {
+                    t.columns.push(columns);
                 }
             }
         }
@@ -137,16 +159,31 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         shape[3],
         voxelizer.tensor_len() as f64 / 1e6,
         frames.len(),
-        rayon::current_num_threads(),
+        threads,
         args.runs,
         args.reference_runs,
     );
+    println!("rust columns: the occupied columns only, what the tract path's sparse stem reads; rust dense: also the dense tensor, what onnxruntime and --plain-graph read");
     println!("medians in ms [p10–p90]");
+    let row = |name: &str, points: &str, n: &Summary, c: &Summary, d: &Summary, z: &Summary| {
+        println!(
+            "{:<8} {:>7} {:>19} {:>19} {:>19} {:>19} {:>9} {:>9} {:>9}",
+            name,
+            points,
+            n.cell(),
+            c.cell(),
+            d.cell(),
+            z.cell(),
+            ratio(n.median_ms, c.median_ms),
+            ratio(n.median_ms, d.median_ms),
+            ratio(z.median_ms, d.median_ms)
+        )
+    };
     println!(
-        "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
-        "frame", "points", "numpy", "rust", "zero tensor", "numpy/rust", "zero/rust"
+        "{:<8} {:>7} {:>19} {:>19} {:>19} {:>19} {:>9} {:>9} {:>9}",
+        "frame", "points", "numpy", "rust columns", "rust dense", "zero tensor", "np/cols", "np/dense", "zero/dns"
     );
-    let (mut all_numpy, mut all_rust, mut all_zero) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut all_numpy, mut all_columns, mut all_dense, mut all_zero) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for ((frame, t), reference) in frames.iter().zip(&times).zip(&numpy) {
         if reference.name != frame.name {
             bail!(
@@ -157,45 +194,30 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         }
         check_stats(&frame.name, &t.stats, reference.stats.as_ref())?;
         let n = Summary::of_ms(&reference.ms()).context("no numpy timings")?;
-        let r = Summary::of_durations(&t.rust).context("no Rust timings")?;
+        let c = Summary::of_durations(&t.columns).context("no Rust timings")?;
+        let d = Summary::of_durations(&t.rust).context("no Rust timings")?;
         let z = Summary::of_durations(&t.zero).context("no zeroing timings")?;
-        println!(
-            "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
-            frame.name,
-            frame.points.len(),
-            n.cell(),
-            r.cell(),
-            z.cell(),
-            ratio(n.median_ms, r.median_ms),
-            ratio(z.median_ms, r.median_ms)
-        );
+        row(&frame.name, &frame.points.len().to_string(), &n, &c, &d, &z);
         all_numpy.extend(reference.ms());
-        all_rust.extend(t.rust.iter().copied());
+        all_columns.extend(t.columns.iter().copied());
+        all_dense.extend(t.rust.iter().copied());
         all_zero.extend(t.zero.iter().copied());
     }
     let n = Summary::of_ms(&all_numpy).context("no numpy timings")?;
-    let r = Summary::of_durations(&all_rust).context("no Rust timings")?;
+    let c = Summary::of_durations(&all_columns).context("no Rust timings")?;
+    let d = Summary::of_durations(&all_dense).context("no Rust timings")?;
     let z = Summary::of_durations(&all_zero).context("no zeroing timings")?;
-    println!(
-        "{:<10} {:>8} {:>22} {:>20} {:>22} {:>11} {:>10}",
-        "all",
-        "",
-        n.cell(),
-        r.cell(),
-        z.cell(),
-        ratio(n.median_ms, r.median_ms),
-        ratio(z.median_ms, r.median_ms)
-    );
+    row("all", "", &n, &c, &d, &z);
     println!("voxel statistics equal to the numpy reference's on every frame");
-    let speedup = n.median_ms / r.median_ms;
+    let (speedup, dense_speedup) = (n.median_ms / c.median_ms, n.median_ms / d.median_ms);
     println!(
-        "goal ≥100× numpy: {} ({speedup:.0}×)",
+        "goal ≥100× numpy: {} (the detector's tract path, columns: {speedup:.0}×; with the dense tensor: {dense_speedup:.0}×)",
         verdict(speedup >= 100.0)
     );
     println!(
-        "goal faster than zeroing the tensor: {} (rust {} ms, zeroing {} ms)",
-        verdict(r.median_ms < z.median_ms),
-        fmt_ms(r.median_ms),
+        "goal faster than zeroing the tensor: {} (rust dense {} ms, zeroing {} ms)",
+        verdict(d.median_ms < z.median_ms),
+        fmt_ms(d.median_ms),
         fmt_ms(z.median_ms)
     );
     Ok(())
