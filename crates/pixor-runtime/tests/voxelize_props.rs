@@ -288,6 +288,19 @@ fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), Tes
     check_config_sequence(&config, frames, &pools)
 }
 
+/// Height slices of [`MID_Z`]: 58 flag channels, leaving 6 bits of the voxelizer's
+/// per-cell word for a count, so a frame with 64 kept points or more goes by its
+/// cell-to-column table and a smaller one by its accumulators: sequences switch between
+/// the two.
+const MID_SLICES: usize = 56;
+const MID_Z: Resolution = Resolution { xy: 0.1, z: 0.0625 };
+
+fn check_mid_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
+    let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, MID_Z, MID_SLICES, OutOfRange::Channels, CellAnchor::Center) };
+    let pools: Vec<rayon::ThreadPool> = threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
+    check_config_sequence(&config, frames, &pools)
+}
+
 /// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are none.
 fn check_config_sequence(config: &DetectorConfig, frames: &[Frame], pools: &[rayon::ThreadPool]) -> Result<(), TestCaseError> {
     let out_of_range = config.layout().unwrap().out_of_range;
@@ -354,6 +367,14 @@ proptest! {
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
     ) {
         check_threads_sequence(&threads, &frames)?;
+    }
+
+    #[test]
+    fn frames_too_large_for_the_per_cell_word_match_the_naive_one(
+        threads in prop::collection::vec(prop::sample::select(vec![1usize, 2, 3]), 1..=2),
+        frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+    ) {
+        check_mid_sequence(&threads, &frames)?;
     }
 }
 

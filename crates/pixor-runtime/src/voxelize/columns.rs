@@ -7,16 +7,25 @@
 //! fall in and not by their place in the file: a band is a range of cells (`iy * W + ix`),
 //! its bounds quantiles of a sample of the frame's kept cells so that bands hold about as
 //! many points, and one task reads all kept points in file order and takes its band's.
-//! A cell-to-column table (4 B a cell, all zero between frames) finds a point's column;
-//! each band owns its slice of it. Writing the dense tensor runs in parallel over groups
-//! of whole planes, each a contiguous slice: a group clears what the frame written
-//! before put in its planes and writes this frame's.
+//! Each band owns its slice of a per-cell scratch, all zero between frames. Where the
+//! flag channels and a point count fit one u64 together (the paper's 37 flags leave 27
+//! bits), that scratch is the running column itself (mask and count in one word, the
+//! sum beside it): a point updates it with no branch, and a cell whose word was zero is
+//! appended to the band's list without one either (a quarter of a sweep's points start
+//! a column, in no pattern a predictor learns). Otherwise a cell-to-column table finds
+//! the point's column in a compact list (`bands.rs` holds both ways). Writing the dense
+//! tensor runs in parallel over groups of whole planes, each a contiguous slice: a group
+//! clears what the frame written before put in its planes and writes this frame's.
 
 use std::collections::TryReserveError;
 
 use rayon::prelude::*;
 
 use super::classify::KeptPoints;
+
+mod bands;
+
+use bands::{accumulate_band, gather_band, split_by};
 
 /// A column as gathered: its cell, point count, reflectance sum and, when the flag
 /// channels fit one word, its mask.
@@ -39,6 +48,8 @@ pub(super) struct ColumnSet {
     /// `words` u64 per column when `words > 1` (empty otherwise): bit `s % 64` of word
     /// `s / 64` set where slot `s` is marked.
     pub masks: Vec<u64>,
+    /// The accumulators' scratch: the cells in the order their first point came.
+    pub new_cells: Vec<u32>,
 }
 
 /// One occupied column of a frame.
@@ -58,8 +69,13 @@ impl ColumnSet {
         })
     }
 
-    /// Room for `columns` columns of `words` words, kept once grown.
-    fn reserve(&mut self, columns: usize, words: usize) -> Result<(), TryReserveError> {
+    /// Room for `columns` columns of `words` words (and, for the accumulators, one more
+    /// cell than that), kept once grown.
+    fn reserve(&mut self, columns: usize, words: usize, accumulate: bool) -> Result<(), TryReserveError> {
+        if accumulate && self.new_cells.len() < columns + 1 {
+            self.new_cells.try_reserve_exact(columns + 1 - self.new_cells.len())?;
+            self.new_cells.resize(columns + 1, 0);
+        }
         if self.entries.len() < columns {
             self.entries.try_reserve_exact(columns - self.entries.len())?;
             self.entries.resize(columns, Entry::default());
@@ -96,9 +112,22 @@ const MAX_BANDS: usize = 8;
 /// Kept cells sampled to place the band bounds: enough for bands within a few percent.
 const BAND_SAMPLE: usize = 512;
 
+/// A running column in the per-cell scratch: `mask | count << count_shift`, and the sum.
+#[derive(Debug, Clone, Copy, Default)]
+struct Accumulator {
+    flags_and_count: u64,
+    sum: f64,
+}
+
 #[derive(Debug)]
 pub(super) struct Columns {
-    /// Per cell, 1 + its column's index in its band's set this frame, or 0.
+    cells: usize,
+    flag_channels: usize,
+    /// Per cell, its running column this frame (zero where none): when the flags and a
+    /// count fit one word. Empty when the flags alone need more than 63 bits.
+    accumulators: Vec<Accumulator>,
+    /// Per cell, 1 + its column's index in its band's set this frame, or 0: for frames
+    /// the accumulators cannot take. Allocated on the first such frame.
     column_of_cell: Vec<u32>,
     /// u64 words of one column's mask: the flag channels over 64, rounded up.
     pub words: usize,
@@ -114,11 +143,24 @@ pub(super) struct Columns {
 
 impl Columns {
     pub fn new(cells: usize, flag_channels: usize) -> Result<Self, TryReserveError> {
-        let mut column_of_cell = Vec::new();
-        column_of_cell.try_reserve_exact(cells)?;
-        column_of_cell.resize(cells, 0);
+        let mut accumulators = Vec::new();
+        if flag_channels < 64 {
+            accumulators.try_reserve_exact(cells)?;
+            accumulators.resize(cells, Accumulator::default());
+        }
         let frames = [Frame::default(), Frame::default()];
-        Ok(Columns { column_of_cell, words: flag_channels.div_ceil(64), frames, latest: 0, in_dense: 1, bounds: Vec::new(), sample: Vec::new() })
+        Ok(Columns {
+            cells,
+            flag_channels,
+            accumulators,
+            column_of_cell: Vec::new(),
+            words: flag_channels.div_ceil(64),
+            frames,
+            latest: 0,
+            in_dense: 1,
+            bounds: Vec::new(),
+            sample: Vec::new(),
+        })
     }
 
     /// The last frame gathered.
@@ -131,33 +173,41 @@ impl Columns {
     pub fn gather(&mut self, kept: &KeptPoints) -> Result<usize, TryReserveError> {
         let target = 1 - self.in_dense;
         self.latest = target;
+        self.frames[target].bands.iter_mut().for_each(|set| set.len = 0);
         let bands = rayon::current_num_threads().clamp(1, MAX_BANDS);
         self.place_bounds(kept, bands);
-        let Columns { column_of_cell, words, frames, bounds, .. } = self;
-        let words = *words;
+        let points = kept.len();
+        // A column's count is at most the frame's kept points.
+        let count_bits = usize::BITS - points.leading_zeros();
+        let accumulate = !self.accumulators.is_empty() && self.flag_channels + count_bits as usize <= 64;
+        if !accumulate && self.column_of_cell.is_empty() {
+            self.column_of_cell.try_reserve_exact(self.cells)?;
+            self.column_of_cell.resize(self.cells, 0);
+        }
+        let Columns { accumulators, column_of_cell, words, frames, bounds, flag_channels, .. } = self;
+        let (words, count_shift) = (*words, *flag_channels as u32);
         let frame = &mut frames[target];
         let bands = bounds.len() - 1;
         frame.bands.resize_with(bands, ColumnSet::default);
-        frame.bands.iter_mut().for_each(|set| set.len = 0);
         // A band has no more columns than kept points, nor than cells.
         for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
-            set.reserve(kept.len().min((bound[1] - bound[0]) as usize), words)?;
+            set.reserve(points.min((bound[1] - bound[0]) as usize), words, accumulate)?;
         }
-        let mut jobs = Vec::with_capacity(bands);
-        let mut table = &mut column_of_cell[..];
-        for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
-            let (mine, rest) = std::mem::take(&mut table).split_at_mut((bound[1] - bound[0]) as usize);
-            table = rest;
-            jobs.push((bound[0], mine, set));
+        let sizes = bounds.windows(2).map(|b| (b[1] - b[0]) as usize);
+        if accumulate {
+            let jobs = split_by(accumulators, sizes, bounds, &mut frame.bands);
+            jobs.into_par_iter().for_each(|(first, scratch, set)| accumulate_band(kept, first, scratch, set, count_shift));
+        } else {
+            let jobs = split_by(column_of_cell, sizes, bounds, &mut frame.bands);
+            jobs.into_par_iter().for_each(|(first, table, set)| gather_band(kept, first, table, set, words));
         }
-        jobs.into_par_iter().for_each(|(first, table, set)| gather_band(kept, first, table, set, words));
         Ok(frame.len())
     }
 
     /// Band bounds into `self.bounds`: `bands + 1` cells from 0 to the grid's end, the
     /// inner ones at quantiles of a sample of the kept cells (one band if none is kept).
     fn place_bounds(&mut self, kept: &KeptPoints, bands: usize) {
-        let cells = self.column_of_cell.len() as u32;
+        let cells = self.cells as u32;
         self.bounds.clear();
         self.bounds.push(0);
         let total = kept.len();
@@ -199,45 +249,6 @@ impl Columns {
             }
         });
         self.in_dense = self.latest;
-    }
-}
-
-/// One band's columns: the kept points whose cell is in `first..first + table.len()`, in
-/// file order. `table` is the band's slice of the cell-to-column table, zero on entry
-/// and on return; `set` has room for a column per kept point.
-fn gather_band(kept: &KeptPoints, first: u32, table: &mut [u32], set: &mut ColumnSet, words: usize) {
-    let len = table.len() as u32;
-    let mut next = 0usize;
-    let entries = &mut set.entries;
-    for chunk in kept.chunks() {
-        for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
-            let local = cell.wrapping_sub(first);
-            if local >= len {
-                continue;
-            }
-            let entry = &mut table[local as usize];
-            if *entry == 0 {
-                entries[next] = Entry { sum: 0.0, mask: 0, count: 0, cell };
-                if words > 1 {
-                    set.masks[next * words..(next + 1) * words].fill(0);
-                }
-                next += 1;
-                *entry = next as u32;
-            }
-            let index = *entry as usize - 1;
-            let column = &mut entries[index];
-            column.sum += f64::from(reflectance);
-            column.count += 1;
-            if words == 1 {
-                column.mask |= 1 << slot;
-            } else {
-                set.masks[index * words + slot as usize / 64] |= 1 << (slot % 64);
-            }
-        }
-    }
-    set.len = next;
-    for column in &set.entries[..next] {
-        table[(column.cell - first) as usize] = 0;
     }
 }
 
