@@ -26,25 +26,46 @@ use super::grid::{Grid, PointCode};
 /// Points classified per rayon task; below this, splitting costs more than it saves.
 pub(super) const CHUNK: usize = 4096;
 
-/// A frame's kept points, column by column: chunk i's are the first `per_chunk[i]`
-/// entries of each column's stretch `i * CHUNK..`. Each kept point marks plane `slot`
-/// of BEV cell `cell` (row * W + x index) and counts in that cell's mean.
+/// The most bands of cells a frame's kept points are sorted into (one per thread): each
+/// band's stretch in each chunk is as long as the chunk.
+pub(super) const MAX_BANDS: usize = 8;
+
+/// Points sampled to place the band bounds: enough for bands within a few percent.
+const BAND_SAMPLE: usize = 512;
+
+/// A frame's kept points, column by column, sorted by band of cells within each chunk:
+/// band b of chunk i holds the first `counts[i * bands + b]` entries of each column's
+/// stretch `(i * bands + b) * CHUNK..`, in file order. Band b is the cells
+/// `bounds[b]..bounds[b + 1]`. Each kept point marks plane `slot` of BEV cell `cell`
+/// (row * W + x index) and counts in that cell's mean.
 #[derive(Debug, Default)]
 pub(super) struct KeptPoints {
     cells: Vec<u32>,
     slots: Vec<u32>,
     reflectances: Vec<f32>,
-    per_chunk: Vec<usize>,
+    counts: Vec<usize>,
+    bounds: Vec<u32>,
+    sample: Vec<u32>,
 }
 
-/// One chunk's output: as long as its points, kept ones to the front.
-pub(super) struct Stretch<'a> {
+/// One chunk's output: per band a stretch as long as [`CHUNK`] (band b's from
+/// `b * CHUNK`), its kept points to the front, their number in `counts[b]`.
+pub(super) struct ChunkOut<'a> {
     pub cells: &'a mut [u32],
     pub slots: &'a mut [u32],
     pub reflectances: &'a mut [f32],
+    pub counts: &'a mut [usize],
+    /// The inner band bounds, `bounds[1..bands]` of [`KeptPoints`].
+    pub inner_bounds: &'a [u32],
 }
 
-/// The kept points of one chunk, in file order.
+/// The band of `cell`: how many inner bounds it is at or past.
+#[inline(always)]
+pub(super) fn band_of(cell: u32, inner_bounds: &[u32]) -> usize {
+    inner_bounds.iter().map(|&b| usize::from(cell >= b)).sum()
+}
+
+/// The kept points of one chunk and band, in file order.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ChunkKept<'a> {
     pub cells: &'a [u32],
@@ -71,52 +92,87 @@ impl Tally {
 }
 
 impl KeptPoints {
-    /// Room for a frame of `points` points. The columns grow to the largest frame so
-    /// far and never shrink: a frame only overwrites.
-    pub fn reserve(&mut self, points: usize) -> Result<(), TryReserveError> {
-        let chunks = points.div_ceil(CHUNK);
-        let more = points.saturating_sub(self.cells.len());
-        self.cells.try_reserve(more)?;
-        self.slots.try_reserve(more)?;
-        self.reflectances.try_reserve(more)?;
-        self.per_chunk.try_reserve(chunks.saturating_sub(self.per_chunk.len()))?;
-        if self.cells.len() < points {
-            self.cells.resize(points, 0);
-            self.slots.resize(points, 0);
-            self.reflectances.resize(points, 0.0);
+    /// Splits the grid's `cells` into `bands` bands holding about as many of `points`
+    /// each, from the cells of a sample of them (one band if the sample keeps none).
+    pub fn place_bounds(&mut self, grid: &Grid, points: &[[f32; 4]], bands: usize) {
+        self.bounds.clear();
+        self.bounds.push(0);
+        if bands > 1 && !points.is_empty() {
+            self.sample.clear();
+            let step = points.len().div_ceil(BAND_SAMPLE);
+            self.sample.extend(points.iter().step_by(step).filter_map(|p| match grid.classify(p) {
+                PointCode::Kept { cell, .. } => Some(cell),
+                _ => None,
+            }));
+            self.sample.sort_unstable();
+            let n = self.sample.len();
+            if n > 0 {
+                self.bounds.extend((1..bands).map(|b| self.sample[b * n / bands]));
+            }
         }
-        self.per_chunk.resize(chunks, 0);
+        self.bounds.push(grid.cells() as u32);
+    }
+
+    /// The band bounds: band b is the cells `bounds[b]..bounds[b + 1]`.
+    pub fn bounds(&self) -> &[u32] {
+        &self.bounds
+    }
+
+    fn bands(&self) -> usize {
+        self.bounds.len() - 1
+    }
+
+    /// Room for a frame of `points` points in the bands placed. The columns grow to the
+    /// largest frame so far and never shrink: a frame only overwrites.
+    pub fn reserve(&mut self, points: usize) -> Result<(), TryReserveError> {
+        let stretches = points.div_ceil(CHUNK) * self.bands();
+        let len = stretches * CHUNK;
+        if self.cells.len() < len {
+            let more = len - self.cells.len();
+            self.cells.try_reserve_exact(more)?;
+            self.slots.try_reserve_exact(more)?;
+            self.reflectances.try_reserve_exact(more)?;
+            self.cells.resize(len, 0);
+            self.slots.resize(len, 0);
+            self.reflectances.resize(len, 0.0);
+        }
+        self.counts.try_reserve(stretches.saturating_sub(self.counts.len()))?;
+        self.counts.resize(stretches, 0);
         Ok(())
     }
 
-    /// Each chunk's kept points, in file order.
-    pub fn chunks(&self) -> impl Iterator<Item = ChunkKept<'_>> + Clone {
-        self.per_chunk.iter().enumerate().map(|(i, &n)| {
-            let range = i * CHUNK..i * CHUNK + n;
+    /// Band `band`'s kept points, chunk after chunk, in file order.
+    pub fn band(&self, band: usize) -> impl Iterator<Item = ChunkKept<'_>> + Clone {
+        let bands = self.bands();
+        self.counts.iter().enumerate().skip(band).step_by(bands).map(|(stretch, &n)| {
+            let range = stretch * CHUNK..stretch * CHUNK + n;
             ChunkKept { cells: &self.cells[range.clone()], slots: &self.slots[range.clone()], reflectances: &self.reflectances[range] }
         })
     }
 
     /// How many points the last frame kept.
     pub fn len(&self) -> usize {
-        self.per_chunk.iter().sum()
+        self.counts.iter().sum()
     }
 
-    /// Classifies `points` chunk by chunk of [`CHUNK`] (after [`Self::reserve`] for them).
-        pub fn classify(&mut self, grid: &Grid, points: &[[f32; 4]]) -> Tally {
-        let n = points.len();
-        assert!(self.cells.len() >= n && self.per_chunk.len() == n.div_ceil(CHUNK), "reserve(points) comes first");
-        let KeptPoints { cells, slots, reflectances, per_chunk } = self;
-        cells[..n]
-            .par_chunks_mut(CHUNK)
-            .zip(slots[..n].par_chunks_mut(CHUNK))
-            .zip(reflectances[..n].par_chunks_mut(CHUNK))
+    /// Classifies `points` chunk by chunk of [`CHUNK`], after [`Self::place_bounds`] and
+    /// [`Self::reserve`] for them.
+    pub fn classify(&mut self, grid: &Grid, points: &[[f32; 4]]) -> Tally {
+        let bands = self.bands();
+        let stretches = points.len().div_ceil(CHUNK) * bands;
+        assert!(self.cells.len() >= stretches * CHUNK && self.counts.len() == stretches, "reserve(points) comes first");
+        let KeptPoints { cells, slots, reflectances, counts, bounds, .. } = self;
+        let inner_bounds = &bounds[1..bands];
+        let span = bands * CHUNK;
+        cells[..stretches * CHUNK]
+            .par_chunks_mut(span)
+            .zip(slots[..stretches * CHUNK].par_chunks_mut(span))
+            .zip(reflectances[..stretches * CHUNK].par_chunks_mut(span))
             .zip(points.par_chunks(CHUNK))
-            .zip(per_chunk.par_iter_mut())
-            .map(|((((cells, slots), reflectances), points), count)| {
-                let (tally, kept) = classify_chunk(grid, points, Stretch { cells, slots, reflectances });
-                *count = kept;
-                tally
+            .zip(counts.par_chunks_mut(bands))
+            .map(|((((cells, slots), reflectances), points), counts)| {
+                counts.fill(0);
+                classify_chunk(grid, points, ChunkOut { cells, slots, reflectances, counts, inner_bounds })
             })
             .reduce(Tally::default, Tally::merge)
     }
@@ -146,13 +202,16 @@ fn best_path() -> Path {
     Path::Portable
 }
 
-/// The kept points of `points` to the front of `out` (as long as `points`); their count.
-fn classify_chunk(grid: &Grid, points: &[[f32; 4]], out: Stretch) -> (Tally, usize) {
+/// The kept points of `points` (at most [`CHUNK`]) to the front of their band's stretch
+/// of `out`, whose counts start at zero; the tally of the others.
+fn classify_chunk(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     classify_chunk_with(best_path(), grid, points, out)
 }
 
-fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: Stretch) -> (Tally, usize) {
-    assert!(out.cells.len() >= points.len() && out.slots.len() >= points.len() && out.reflectances.len() >= points.len(), "a chunk's output holds one entry per point");
+fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
+    let bands = out.inner_bounds.len() + 1;
+    assert!(points.len() <= CHUNK && out.counts.len() == bands, "a chunk's output has a count per band");
+    assert!([out.cells.len(), out.slots.len(), out.reflectances.len()].iter().all(|&l| l >= bands * CHUNK), "a stretch per band");
     match path {
         Path::Portable => classify_portable(grid, points, out),
         // SAFETY (both): `best_path` or the caller checked the CPU feature the callee needs.
@@ -163,29 +222,24 @@ fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: Stretc
     }
 }
 
-fn classify_portable(grid: &Grid, points: &[[f32; 4]], out: Stretch) -> (Tally, usize) {
+/// As [`classify_chunk`], point by point, from the counts `out` holds.
+fn classify_portable(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let mut tally = Tally::default();
-    let mut n = 0;
     for point in points {
         match grid.classify(point) {
             PointCode::Kept { cell, slot } => {
                 tally.outside_height += usize::from(slot as usize >= grid.slices);
-                out.cells[n] = cell;
-                out.slots[n] = slot;
-                out.reflectances[n] = point[3];
-                n += 1;
+                let band = band_of(cell, out.inner_bounds);
+                let at = band * CHUNK + out.counts[band];
+                out.cells[at] = cell;
+                out.slots[at] = slot;
+                out.reflectances[at] = point[3];
+                out.counts[band] += 1;
             }
             PointCode::NonFinite => tally.non_finite += 1,
             PointCode::OutsideGrid => tally.outside_grid += 1,
             PointCode::DroppedHeight => tally.outside_height += 1,
         }
     }
-    (tally, n)
-}
-
-impl Stretch<'_> {
-    /// The part from `start` on, for the points a vector path leaves to the portable one.
-    fn from(self, start: usize) -> Self {
-        Stretch { cells: &mut self.cells[start..], slots: &mut self.slots[start..], reflectances: &mut self.reflectances[start..] }
-    }
+    tally
 }

@@ -5,9 +5,9 @@
 //! their reflectances, added in file order as the reference does, so that its mean is
 //! bit-identical. That order is why the points are split among threads by the cell they
 //! fall in and not by their place in the file: a band is a range of cells (`iy * W + ix`),
-//! its bounds quantiles of a sample of the frame's kept cells so that bands hold about as
-//! many points, and one task reads all kept points in file order and takes its band's.
-//! Each band owns its slice of a per-cell scratch, all zero between frames. Where the
+//! its bounds quantiles of a sample of the frame's points so that bands hold about as
+//! many, and classification already sorted each chunk's kept points by band, so one task
+//! reads its band's points chunk after chunk, in file order. Each band owns its slice of a per-cell scratch, all zero between frames. Where the
 //! flag channels and a point count fit one u64 together (the paper's 37 flags leave 27
 //! bits), that scratch is the running column itself (mask and count in one word, the
 //! sum beside it): a point updates it with no branch, and a cell whose word was zero is
@@ -105,13 +105,6 @@ impl Frame {
     }
 }
 
-/// The most bands a frame is split into: each band scans all kept points, and its
-/// scratch is as long as they are.
-const MAX_BANDS: usize = 8;
-
-/// Kept cells sampled to place the band bounds: enough for bands within a few percent.
-const BAND_SAMPLE: usize = 512;
-
 /// A running column in the per-cell scratch: `mask | count << count_shift`, and the sum.
 #[derive(Debug, Clone, Copy, Default)]
 struct Accumulator {
@@ -137,8 +130,6 @@ pub(super) struct Columns {
     /// `frames[in_dense]` is the frame the last dense write left in its buffer, which the
     /// next dense write clears; gathering never writes into it.
     in_dense: usize,
-    bounds: Vec<u32>,
-    sample: Vec<u32>,
 }
 
 impl Columns {
@@ -158,8 +149,6 @@ impl Columns {
             frames,
             latest: 0,
             in_dense: 1,
-            bounds: Vec::new(),
-            sample: Vec::new(),
         })
     }
 
@@ -174,8 +163,6 @@ impl Columns {
         let target = 1 - self.in_dense;
         self.latest = target;
         self.frames[target].bands.iter_mut().for_each(|set| set.len = 0);
-        let bands = rayon::current_num_threads().clamp(1, MAX_BANDS);
-        self.place_bounds(kept, bands);
         let points = kept.len();
         // A column's count is at most the frame's kept points.
         let count_bits = usize::BITS - points.leading_zeros();
@@ -184,47 +171,23 @@ impl Columns {
             self.column_of_cell.try_reserve_exact(self.cells)?;
             self.column_of_cell.resize(self.cells, 0);
         }
-        let Columns { accumulators, column_of_cell, words, frames, bounds, flag_channels, .. } = self;
+        let Columns { accumulators, column_of_cell, words, frames, flag_channels, .. } = self;
         let (words, count_shift) = (*words, *flag_channels as u32);
+        let bounds = kept.bounds();
         let frame = &mut frames[target];
-        let bands = bounds.len() - 1;
-        frame.bands.resize_with(bands, ColumnSet::default);
+        frame.bands.resize_with(bounds.len() - 1, ColumnSet::default);
         // A band has no more columns than kept points, nor than cells.
         for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
             set.reserve(points.min((bound[1] - bound[0]) as usize), words, accumulate)?;
         }
-        let sizes = bounds.windows(2).map(|b| (b[1] - b[0]) as usize);
         if accumulate {
-            let jobs = split_by(accumulators, sizes, bounds, &mut frame.bands);
-            jobs.into_par_iter().for_each(|(first, scratch, set)| accumulate_band(kept, first, scratch, set, count_shift));
+            let jobs = split_by(accumulators, bounds, &mut frame.bands);
+            jobs.into_par_iter().for_each(|(band, first, scratch, set)| accumulate_band(kept.band(band), first, scratch, set, count_shift));
         } else {
-            let jobs = split_by(column_of_cell, sizes, bounds, &mut frame.bands);
-            jobs.into_par_iter().for_each(|(first, table, set)| gather_band(kept, first, table, set, words));
+            let jobs = split_by(column_of_cell, bounds, &mut frame.bands);
+            jobs.into_par_iter().for_each(|(band, first, table, set)| gather_band(kept.band(band), first, table, set, words));
         }
         Ok(frame.len())
-    }
-
-    /// Band bounds into `self.bounds`: `bands + 1` cells from 0 to the grid's end, the
-    /// inner ones at quantiles of a sample of the kept cells (one band if none is kept).
-    fn place_bounds(&mut self, kept: &KeptPoints, bands: usize) {
-        let cells = self.cells as u32;
-        self.bounds.clear();
-        self.bounds.push(0);
-        let total = kept.len();
-        if bands > 1 && total > 0 {
-            let step = total.div_ceil(BAND_SAMPLE);
-            self.sample.clear();
-            // Every step-th kept point, counted across the chunks.
-            let mut offset = 0;
-            for chunk in kept.chunks() {
-                self.sample.extend(chunk.cells.iter().skip((step - offset % step) % step).step_by(step));
-                offset += chunk.cells.len();
-            }
-            self.sample.sort_unstable();
-            let n = self.sample.len();
-            self.bounds.extend((1..bands).map(|b| self.sample[b * n / bands]));
-        }
-        self.bounds.push(cells);
     }
 
     /// Clears the cells of the frame last written into `bev` and writes the latest frame's.

@@ -149,6 +149,7 @@ impl Voxelizer {
         if u32::try_from(n).is_err() {
             return Err(VoxelizeError::TooManyPoints { points: n });
         }
+        self.kept.place_bounds(&self.grid, points, rayon::current_num_threads().clamp(1, classify::MAX_BANDS));
         self.kept.reserve(n).map_err(allocation("kept points", n))?;
         let tally = self.kept.classify(&self.grid, points);
         let occupied_columns = self.columns.gather(&self.kept).map_err(allocation("occupied columns", n))?;

@@ -4,15 +4,16 @@ use std::arch::x86_64::*;
 
 use pixor_config::OutOfRange;
 
-use super::{classify_portable, Grid, Stretch, Tally};
+use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS};
 
 /// As [`classify_portable`], sixteen points at a time, without branches: four loads of
 /// four points are transposed into x, y, z and reflectance vectors by two rounds of
 /// permutes, and each output column receives the kept lanes, compressed, by one store.
-/// The last `len % 16` points go by the portable path. `out` holds at least
-/// `points.len()` entries per column.
+/// A lane's band comes from unsigned compares of its cell with the inner band bounds.
+/// The last `len % 16` points go by the portable path. `out` is as
+/// [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "avx512f")]
-pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) -> (Tally, usize) {
+pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;
     let (x_min, y_min, z_min) = (_mm512_set1_ps(x_min), _mm512_set1_ps(y_min), _mm512_set1_ps(z_min));
     let (res_xy, res_z) = (_mm512_set1_ps(grid.res_xy), _mm512_set1_ps(grid.res_z));
@@ -26,8 +27,13 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) ->
     let pick_xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 1, 5, 9, 13, 17, 21, 25, 29);
     let pick_zr = _mm512_setr_epi32(2, 6, 10, 14, 18, 22, 26, 30, 3, 7, 11, 15, 19, 23, 27, 31);
     const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+    let mut bounds = [_mm512_setzero_si512(); MAX_BANDS];
+    for (vector, &bound) in bounds.iter_mut().zip(out.inner_bounds) {
+        *vector = _mm512_set1_epi32(bound as i32);
+    }
+    let inner = &bounds[..out.inner_bounds.len()];
+    let mut fronts = [0usize; MAX_BANDS];
     let mut tally = Tally::default();
-    let mut n = 0;
     let blocks = points.chunks_exact(16);
     let rest = blocks.remainder();
     for block in blocks {
@@ -61,17 +67,32 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) ->
         tally.non_finite += (!finite).count_ones() as usize;
         tally.outside_grid += (finite & !in_grid).count_ones() as usize;
         tally.outside_height += (finite & in_grid & !in_height).count_ones() as usize;
-        // The kept lanes packed to the front, stored whole (compressing to memory is far
-        // slower): the lanes past them are overwritten by the next block or left unread.
-        // SAFETY: 16 entries from n on are within `out`, as n is at most the number of
-        // points before this block and the block's 16 are within `points`.
-        unsafe {
-            _mm512_storeu_si512(out.cells.as_mut_ptr().add(n).cast(), _mm512_maskz_compress_epi32(keep, cell));
-            _mm512_storeu_si512(out.slots.as_mut_ptr().add(n).cast(), _mm512_maskz_compress_epi32(keep, slot));
-            _mm512_storeu_ps(out.reflectances.as_mut_ptr().add(n), _mm512_maskz_compress_ps(keep, r));
+        // Per band, its kept lanes packed to the front and stored whole (compressing to
+        // memory is far slower): the lanes past them are overwritten by the next block
+        // or left unread.
+        let mut below = keep;
+        for (band, front) in fronts.iter_mut().enumerate().take(inner.len() + 1) {
+            let lanes = match inner.get(band) {
+                Some(&bound) => {
+                    let past = _mm512_cmpge_epu32_mask(cell, bound);
+                    let lanes = below & !past;
+                    below &= past;
+                    lanes
+                }
+                None => below,
+            };
+            let at = band * CHUNK + *front;
+            // SAFETY: 16 entries from `at` are within the band's stretch of CHUNK, as its
+            // front is at most the number of points before this block, and the block's
+            // 16 are within the chunk's at most CHUNK points.
+            unsafe {
+                _mm512_storeu_si512(out.cells.as_mut_ptr().add(at).cast(), _mm512_maskz_compress_epi32(lanes, cell));
+                _mm512_storeu_si512(out.slots.as_mut_ptr().add(at).cast(), _mm512_maskz_compress_epi32(lanes, slot));
+                _mm512_storeu_ps(out.reflectances.as_mut_ptr().add(at), _mm512_maskz_compress_ps(lanes, r));
+            }
+            *front += lanes.count_ones() as usize;
         }
-        n += keep.count_ones() as usize;
     }
-    let (rest_tally, rest_kept) = classify_portable(grid, rest, out.from(n));
-    (tally.merge(rest_tally), n + rest_kept)
+    out.counts.copy_from_slice(&fronts[..out.counts.len()]);
+    tally.merge(classify_portable(grid, rest, out))
 }

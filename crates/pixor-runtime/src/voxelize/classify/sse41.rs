@@ -4,13 +4,13 @@ use std::arch::x86_64::*;
 
 use pixor_config::OutOfRange;
 
-use super::{classify_portable, Grid, Stretch, Tally};
+use super::{band_of, classify_portable, ChunkOut, Grid, Tally, CHUNK};
 
 /// As [`classify_portable`], four points at a time (transposed so that each vector
 /// holds one coordinate of four points), without branches; the last `len % 4` points by
-/// the portable path. `out` holds at least `points.len()` entries per column.
+/// the portable path. `out` is as [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "sse4.1")]
-pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) -> (Tally, usize) {
+pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;
     let (x_min, y_min, z_min) = (_mm_set1_ps(x_min), _mm_set1_ps(y_min), _mm_set1_ps(z_min));
     let (res_xy, res_z) = (_mm_set1_ps(grid.res_xy), _mm_set1_ps(grid.res_z));
@@ -21,7 +21,6 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) ->
     let keep_outside_height = if grid.out_of_range == OutOfRange::Channels { 0b1111 } else { 0 };
     let zero = _mm_setzero_ps();
     let mut tally = Tally::default();
-    let mut n = 0;
     let quads = points.chunks_exact(4);
     let rest = quads.remainder();
     for quad in quads {
@@ -57,14 +56,15 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: Stretch) ->
             _mm_storeu_ps(reflectances.as_mut_ptr(), r);
         }
         for lane in 0..4 {
-            // Written whatever the point; only a kept one moves the front on. In
-            // bounds: n never passes the index of the point being classified.
-            out.cells[n] = cells[lane];
-            out.slots[n] = slots[lane];
-            out.reflectances[n] = reflectances[lane];
-            n += ((keep >> lane) & 1) as usize;
+            // Written whatever the point; only a kept one moves its band's front on. In
+            // bounds: a band's count never passes the index of the point being classified.
+            let band = band_of(cells[lane], out.inner_bounds);
+            let at = band * CHUNK + out.counts[band];
+            out.cells[at] = cells[lane];
+            out.slots[at] = slots[lane];
+            out.reflectances[at] = reflectances[lane];
+            out.counts[band] += ((keep >> lane) & 1) as usize;
         }
     }
-    let (rest_tally, rest_kept) = classify_portable(grid, rest, out.from(n));
-    (tally.merge(rest_tally), n + rest_kept)
+    tally.merge(classify_portable(grid, rest, out))
 }

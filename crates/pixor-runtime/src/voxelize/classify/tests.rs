@@ -3,6 +3,7 @@
 use pixor_config::OutOfRange;
 
 use super::*;
+use crate::voxelize::grid::PointCode;
 
 /// 32 × 32 cells of 0.1 m with KITTI's 35 height slices.
 fn grid(out_of_range: OutOfRange) -> Grid {
@@ -36,34 +37,102 @@ fn hard_cloud(grid: &Grid) -> Vec<[f32; 4]> {
     for big in [1e9f32, -1e9, 1e10, -1e10, 2.2e9, 3e38] {
         points.extend([[big, 0.05, 0.0, 0.5], [1.05, big, 0.0, 0.5], [1.05, 0.05, big, 0.5]]);
     }
+    // Each border a few to a few hundred units in the last place away, one axis at a time,
+    // grouped by distance so that whole vectors hold nothing closer.
+    for ulps in [2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 128, 256] {
+        for (axis, (lo, res, cells)) in [(grid.origin[0], grid.res_xy, grid.columns), (grid.origin[1], grid.res_xy, grid.rows), (grid.origin[2], grid.res_z, grid.slices)].into_iter().enumerate() {
+            for k in -1..=cells as i32 + 1 {
+                let border = lo + k as f32 * res;
+                for step in [f32::next_up, f32::next_down] {
+                    let value = (0..ulps).fold(border, |v, _| step(v));
+                    let mut point = [1.05, 0.05, 0.0, 0.5];
+                    point[axis] = value;
+                    points.push(point);
+                }
+            }
+        }
+    }
     points
 }
 
-/// The kept points of `points` as one chunk on `path`, and the tally.
-fn run(path: Path, grid: &Grid, points: &[[f32; 4]]) -> (Tally, Vec<(u32, u32, u32)>) {
-    let (mut cells, mut slots, mut reflectances) = (vec![0; points.len()], vec![0; points.len()], vec![0.0; points.len()]);
-    let out = Stretch { cells: &mut cells, slots: &mut slots, reflectances: &mut reflectances };
-    let (tally, n) = classify_chunk_with(path, grid, points, out);
-    // Reflectances by their bits: NaN never reaches here, but -0.0 and 0.0 must stay apart.
-    let kept = (0..n).map(|i| (cells[i], slots[i], reflectances[i].to_bits())).collect();
-    (tally, kept)
+/// Inner band bounds to sort into: one band; three; empty bands at both ends and between.
+const INNER_BOUNDS: [&[u32]; 3] = [&[], &[341, 682], &[0, 500, 500, 1024]];
+
+/// A kept point as compared: band, cell, slot, reflectance by its bits (NaN never
+/// reaches here, but -0.0 and 0.0 must stay apart).
+type Kept = (usize, u32, u32, u32);
+
+/// Per chunk of [`CHUNK`], the kept points of `points` on `path` band by band, and the tally.
+fn run(path: Path, grid: &Grid, points: &[[f32; 4]], inner_bounds: &[u32]) -> (Tally, Vec<Vec<Kept>>) {
+    let bands = inner_bounds.len() + 1;
+    let mut tally = Tally::default();
+    let mut chunks = Vec::new();
+    for chunk in points.chunks(CHUNK) {
+        let (mut cells, mut slots, mut reflectances) = (vec![0; bands * CHUNK], vec![0; bands * CHUNK], vec![0.0; bands * CHUNK]);
+        let mut counts = vec![0; bands];
+        let out = ChunkOut { cells: &mut cells, slots: &mut slots, reflectances: &mut reflectances, counts: &mut counts, inner_bounds };
+        tally = tally.merge(classify_chunk_with(path, grid, chunk, out));
+        let kept = (0..bands).flat_map(|b| (b * CHUNK..b * CHUNK + counts[b]).map(move |i| (b, i))).map(|(b, i)| (b, cells[i], slots[i], reflectances[i].to_bits())).collect();
+        chunks.push(kept);
+    }
+    (tally, chunks)
 }
 
-/// Every vector path this CPU has keeps what the scalar definition keeps, for whole
+/// The same from [`Grid::classify`] and [`band_of`], point by point: the definition.
+fn definition(grid: &Grid, points: &[[f32; 4]], inner_bounds: &[u32]) -> Vec<Vec<Kept>> {
+    points
+        .chunks(CHUNK)
+        .map(|chunk| {
+            let mut kept: Vec<Kept> = chunk
+                .iter()
+                .filter_map(|p| match grid.classify(p) {
+                    PointCode::Kept { cell, slot } => Some((band_of(cell, inner_bounds), cell, slot, p[3].to_bits())),
+                    _ => None,
+                })
+                .collect();
+            // Band by band, file order within each (a stable sort).
+            kept.sort_by_key(|k| k.0);
+            kept
+        })
+        .collect()
+}
+
+/// The tally from [`Grid::classify`], point by point.
+fn definition_tally(grid: &Grid, points: &[[f32; 4]]) -> Tally {
+    let mut tally = Tally::default();
+    for p in points {
+        match grid.classify(p) {
+            PointCode::Kept { slot, .. } => tally.outside_height += usize::from(slot as usize >= grid.slices),
+            PointCode::NonFinite => tally.non_finite += 1,
+            PointCode::OutsideGrid => tally.outside_grid += 1,
+            PointCode::DroppedHeight => tally.outside_height += 1,
+        }
+    }
+    tally
+}
+
+/// Every path keeps what the definition keeps, sorted into the same bands, for whole
 /// vectors and for every remainder the portable tail takes.
 fn check_path(path: Path) {
     for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
         let grid = grid(out_of_range);
         let points = hard_cloud(&grid);
-        for len in [0, 1, 3, 4, 5, 15, 16, 17, 31, 33, 1000, points.len()] {
-            let (expected_tally, expected) = run(Path::Portable, &grid, &points[..len]);
-            let (tally, kept) = run(path, &grid, &points[..len]);
-            assert_eq!(tally, expected_tally, "{path:?} {out_of_range:?} {len} points");
-            assert_eq!(kept, expected, "{path:?} {out_of_range:?} {len} points");
+        for inner_bounds in INNER_BOUNDS {
+            for len in [0, 1, 3, 4, 5, 15, 16, 17, 31, 33, 1000, CHUNK - 1, CHUNK, CHUNK + 17, points.len()] {
+                let label = format!("{path:?} {out_of_range:?} {inner_bounds:?} {len} points");
+                let (tally, kept) = run(path, &grid, &points[..len], inner_bounds);
+                assert_eq!(kept, definition(&grid, &points[..len], inner_bounds), "{label}");
+                assert_eq!(tally, definition_tally(&grid, &points[..len]), "{label}");
+            }
         }
-        let (tally, kept) = run(Path::Portable, &grid, &points);
-        assert!(kept.len() > 1000 && tally.outside_grid > 1000 && tally.non_finite > 1000 && tally.outside_height > 10, "{tally:?}");
+        let (tally, kept) = run(Path::Portable, &grid, &points, &[]);
+        assert!(kept.iter().map(Vec::len).sum::<usize>() > 1000 && tally.outside_grid > 1000 && tally.non_finite > 1000 && tally.outside_height > 10, "{tally:?}");
     }
+}
+
+#[test]
+fn the_portable_path_sorts_what_the_definition_keeps_into_bands() {
+    check_path(Path::Portable);
 }
 
 #[test]
@@ -88,21 +157,23 @@ fn the_avx512_path_keeps_what_the_scalar_definition_keeps() {
 }
 
 #[test]
-fn chunks_keep_their_points_at_the_front_of_their_stretch() {
+fn a_frame_keeps_each_chunks_points_in_their_bands() {
     let grid = grid(OutOfRange::Channels);
     let points = hard_cloud(&grid);
     let mut kept = KeptPoints::default();
+    kept.place_bounds(&grid, &points, 3);
+    let bounds = kept.bounds().to_vec();
+    assert_eq!(bounds.len(), 4, "three bands");
+    assert!(bounds.windows(2).all(|b| b[0] <= b[1]) && bounds[0] == 0 && bounds[3] == grid.cells() as u32, "{bounds:?}");
     kept.reserve(points.len()).unwrap();
     let tally = kept.classify(&grid, &points);
-    let mut expected_tally = Tally::default();
-    let mut chunks = 0;
-    for (c, (chunk, ours)) in points.chunks(CHUNK).zip(kept.chunks()).enumerate() {
-        let (t, expected) = run(Path::Portable, &grid, chunk);
-        let ours: Vec<_> = (0..ours.cells.len()).map(|i| (ours.cells[i], ours.slots[i], ours.reflectances[i].to_bits())).collect();
-        assert_eq!(ours, expected, "chunk {c}");
-        expected_tally = expected_tally.merge(t);
-        chunks += 1;
+    let expected = definition(&grid, &points, &bounds[1..3]);
+    assert!(expected.len() > 2, "the cloud spans several chunks");
+    for band in 0..3 {
+        let ours: Vec<Vec<Kept>> = kept.band(band).map(|c| (0..c.cells.len()).map(|i| (band, c.cells[i], c.slots[i], c.reflectances[i].to_bits())).collect()).collect();
+        let theirs: Vec<Vec<Kept>> = expected.iter().map(|c| c.iter().copied().filter(|k| k.0 == band).collect()).collect();
+        assert_eq!(ours, theirs, "band {band}");
+        assert!(theirs.iter().map(Vec::len).sum::<usize>() > 100, "band {band} holds points");
     }
-    assert!(chunks > 2, "the cloud spans several chunks");
-    assert_eq!(tally, expected_tally);
+    assert_eq!(tally, definition_tally(&grid, &points));
 }

@@ -1,34 +1,30 @@
 //! Gathering one band's columns: through per-cell accumulators, or a cell-to-column table.
 
-use super::{Accumulator, ColumnSet, Entry, KeptPoints};
+use super::super::classify::ChunkKept;
+use super::{Accumulator, ColumnSet, Entry};
 
-/// Per band: its first cell, its slice of the per-cell `scratch`, and its column set.
-pub(super) fn split_by<'a, T>(scratch: &'a mut [T], sizes: impl Iterator<Item = usize>, bounds: &[u32], sets: &'a mut [ColumnSet]) -> Vec<(u32, &'a mut [T], &'a mut ColumnSet)> {
-    let mut rest = scratch;
+/// Per band: its index, its first cell, its slice of the per-cell `scratch`, its set.
+pub(super) fn split_by<'a, T>(scratch: &'a mut [T], bounds: &[u32], sets: &'a mut [ColumnSet]) -> Vec<(usize, u32, &'a mut [T], &'a mut ColumnSet)> {
+    let mut rest = &mut scratch[..bounds[bounds.len() - 1] as usize];
     let mut jobs = Vec::with_capacity(sets.len());
-    for ((size, &first), set) in sizes.zip(bounds).zip(sets) {
-        let (mine, tail) = std::mem::take(&mut rest).split_at_mut(size);
+    for (band, (bound, set)) in bounds.windows(2).zip(sets).enumerate() {
+        let (mine, tail) = std::mem::take(&mut rest).split_at_mut((bound[1] - bound[0]) as usize);
         rest = tail;
-        jobs.push((first, mine, set));
+        jobs.push((band, bound[0], mine, set));
     }
     jobs
 }
 
-/// One band's columns through the per-cell accumulators: the kept points whose cell is in
-/// `first..first + scratch.len()`, in file order. `scratch` is zero on entry and on return;
-/// `set` has room for a column per kept point, and its `new_cells` one more.
-pub(super) fn accumulate_band(kept: &KeptPoints, first: u32, scratch: &mut [Accumulator], set: &mut ColumnSet, count_shift: u32) {
-    let len = scratch.len() as u32;
+/// One band's columns through the per-cell accumulators: its kept points (cells in
+/// `first..first + scratch.len()`), chunk after chunk in file order. `scratch` is zero on
+/// entry and on return; `set` has room for a column per kept point, `new_cells` one more.
+pub(super) fn accumulate_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, first: u32, scratch: &mut [Accumulator], set: &mut ColumnSet, count_shift: u32) {
     let one = 1u64 << count_shift;
     let new_cells = &mut set.new_cells;
     let mut next = 0usize;
-    for chunk in kept.chunks() {
+    for chunk in band {
         for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
-            let local = cell.wrapping_sub(first);
-            if local >= len {
-                continue;
-            }
-            let column = &mut scratch[local as usize];
+            let column = &mut scratch[(cell - first) as usize];
             let word = column.flags_and_count;
             // Written whatever the cell; only a cell seen for the first time moves on.
             new_cells[next] = cell;
@@ -44,20 +40,16 @@ pub(super) fn accumulate_band(kept: &KeptPoints, first: u32, scratch: &mut [Accu
     set.len = next;
 }
 
-/// One band's columns: the kept points whose cell is in `first..first + table.len()`, in
-/// file order. `table` is the band's slice of the cell-to-column table, zero on entry
-/// and on return; `set` has room for a column per kept point.
-pub(super) fn gather_band(kept: &KeptPoints, first: u32, table: &mut [u32], set: &mut ColumnSet, words: usize) {
-    let len = table.len() as u32;
+/// One band's columns through the cell-to-column table: its kept points (cells in
+/// `first..first + table.len()`), chunk after chunk in file order. `table` is the band's
+/// slice of the table, zero on entry and on return; `set` has room for a column per
+/// kept point.
+pub(super) fn gather_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, first: u32, table: &mut [u32], set: &mut ColumnSet, words: usize) {
     let mut next = 0usize;
     let entries = &mut set.entries;
-    for chunk in kept.chunks() {
+    for chunk in band {
         for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
-            let local = cell.wrapping_sub(first);
-            if local >= len {
-                continue;
-            }
-            let entry = &mut table[local as usize];
+            let entry = &mut table[(cell - first) as usize];
             if *entry == 0 {
                 entries[next] = Entry { sum: 0.0, mask: 0, count: 0, cell };
                 if words > 1 {
