@@ -270,8 +270,11 @@ fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], naive: &[f32])
     Ok(())
 }
 
+/// Frames in pools of 2, 1 and 3 threads in turn: the voxelizer splits a frame into one
+/// band of cells per thread, whatever the machine's core count.
 fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), TestCaseError> {
-    check_config_sequence(&config(out_of_range), frames, &[])
+    let pools: Vec<rayon::ThreadPool> = [2, 1, 3].iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
+    check_config_sequence(&config(out_of_range), frames, &pools)
 }
 
 /// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask

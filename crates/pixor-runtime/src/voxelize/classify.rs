@@ -1,7 +1,9 @@
 //! Classifying a frame's points in parallel: the kept ones, compacted, and counts of the rest.
 //!
-//! Each chunk of points writes its kept points, in file order, to the front of its own
-//! stretch of the output, column by column (cells, slots, reflectances). The scalar
+//! Each chunk of points writes its kept points, in file order, to the front of one
+//! stretch of the output per band of cells (the band the point's cell lies in), column by
+//! column (cells, slots, reflectances), so that a band's points can be read without
+//! looking at the others'. The scalar
 //! [`Grid::classify`] is the portable path and the definition the vector paths are
 //! tested against; on x86-64 sixteen points at a time go through AVX-512 where the CPU
 //! has it, four through SSE4.1 otherwise. The vector paths transpose the points into one
@@ -214,11 +216,18 @@ fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkO
     assert!([out.cells.len(), out.slots.len(), out.reflectances.len()].iter().all(|&l| l >= bands * CHUNK), "a stretch per band");
     match path {
         Path::Portable => classify_portable(grid, points, out),
-        // SAFETY (both): `best_path` or the caller checked the CPU feature the callee needs.
+        // SAFETY (both): the assert just before checks the CPU feature the callee needs
+        // (cached by std, so the check costs a load per chunk).
         #[cfg(target_arch = "x86_64")]
-        Path::Sse41 => unsafe { sse41::classify(grid, points, out) },
+        Path::Sse41 => {
+            assert!(std::arch::is_x86_feature_detected!("sse4.1"), "the SSE4.1 path on a CPU without it");
+            unsafe { sse41::classify(grid, points, out) }
+        }
         #[cfg(target_arch = "x86_64")]
-        Path::Avx512 => unsafe { avx512::classify(grid, points, out) },
+        Path::Avx512 => {
+            assert!(std::arch::is_x86_feature_detected!("avx512f"), "the AVX-512 path on a CPU without it");
+            unsafe { avx512::classify(grid, points, out) }
+        }
     }
 }
 

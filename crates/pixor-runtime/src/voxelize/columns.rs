@@ -1,21 +1,22 @@
-//! A frame's occupied BEV columns: gathered in parallel over bands of cells, then
-//! written into the dense tensor plane by plane (or read as they are, see [`super::view`]).
+//! A frame's occupied BEV columns: gathered in parallel over bands of cells, then written
+//! into the dense tensor plane by plane (or read as they are, see [`super::view`]).
 //!
 //! A column gathers which flag channels its points mark (a bit mask) and the f64 sum of
 //! their reflectances, added in file order as the reference does, so that its mean is
 //! bit-identical. That order is why the points are split among threads by the cell they
-//! fall in and not by their place in the file: a band is a range of cells (`iy * W + ix`),
+//! fall in and not by their place in the file: a band is a range of cells (`iy*W + ix`),
 //! its bounds quantiles of a sample of the frame's points so that bands hold about as
-//! many, and classification already sorted each chunk's kept points by band, so one task
-//! reads its band's points chunk after chunk, in file order. Each band owns its slice of a per-cell scratch, all zero between frames. Where the
-//! flag channels and a point count fit one u64 together (the paper's 37 flags leave 27
-//! bits), that scratch is the running column itself (mask and count in one word, the
-//! sum beside it): a point updates it with no branch, and a cell whose word was zero is
-//! appended to the band's list without one either (a quarter of a sweep's points start
-//! a column, in no pattern a predictor learns). Otherwise a cell-to-column table finds
-//! the point's column in a compact list (`bands.rs` holds both ways). Writing the dense
-//! tensor runs in parallel over groups of whole planes, each a contiguous slice: a group
-//! clears what the frame written before put in its planes and writes this frame's.
+//! many, and classification already sorted each chunk's kept points by band, so one
+//! task reads its band's points chunk after chunk, in file order. Each band owns its
+//! slice of a per-cell scratch, all zero between frames. Where the flag channels and a
+//! point count fit one u64 together (the paper's 37 flags leave 27 bits), that scratch is
+//! the running column itself (mask and count in one word, the sum beside it): a point
+//! updates it with no branch, and a cell whose word was zero is appended to the band's
+//! list without one either (a quarter of a sweep's points start a column, in no pattern a
+//! predictor learns). Otherwise a cell-to-column table finds the point's column in a
+//! compact list (`bands.rs` holds both ways). Writing the dense tensor runs in parallel
+//! over groups of whole planes, each a contiguous slice: a group clears what the frame
+//! written before put in its planes and writes this frame's.
 
 use std::collections::TryReserveError;
 
@@ -157,7 +158,7 @@ impl Columns {
         &self.frames[self.latest]
     }
 
-    /// Finds the columns of the kept points (see [`KeptPoints::chunks`]); returns their
+    /// Finds the columns of the kept points (see [`KeptPoints::band`]); returns their
     /// number. On an allocation failure the frame is left empty.
     pub fn gather(&mut self, kept: &KeptPoints) -> Result<usize, TryReserveError> {
         let target = 1 - self.in_dense;

@@ -83,8 +83,12 @@ pub struct VoxelStats {
     pub occupied_columns: usize,
 }
 
-/// A voxelizer for one configuration, reused across frames: once its scratch has grown
-/// to the largest cloud seen, a frame allocates nothing but a few bytes for its tasks.
+/// A voxelizer for one configuration, reused across frames. Its scratch grows to the
+/// largest frame seen and is kept, so that frames of a steady size allocate only a few
+/// bytes for their tasks; a frame may still grow it (a larger cloud, band bounds that
+/// give one band more cells, in dense mode the other of the two frames it alternates
+/// between, or the first frame too large for the per-cell accumulators, which allocates
+/// the cell-to-column table).
 #[derive(Debug)]
 pub struct Voxelizer {
     grid: Grid,
@@ -107,7 +111,7 @@ impl Voxelizer {
     /// A voxelizer for `config`'s grid and channel layout ([`DetectorConfig::layout`]).
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
         let grid = Grid::from_config(config)?;
-        let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column indices", grid.cells()))?;
+        let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column scratch", grid.cells()))?;
         Ok(Voxelizer { grid, kept: KeptPoints::default(), columns })
     }
 
@@ -162,8 +166,9 @@ impl Voxelizer {
         })
     }
 
-    /// The occupied columns of the last successful call: every cell of its tensor that
-    /// can be non-zero, and the values there.
+    /// The occupied columns of the last call: every cell of its tensor that can be
+    /// non-zero, and the values there. After a call that failed to allocate they are
+    /// those of the frame before it, or none.
     pub fn columns(&self) -> VoxelColumns<'_> {
         VoxelColumns { frame: self.columns.latest(), words: self.columns.words, flag_channels: self.grid.flag_channels(), cells: self.grid.cells() }
     }

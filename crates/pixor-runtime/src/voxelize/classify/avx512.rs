@@ -70,16 +70,16 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         // Per band, its kept lanes packed to the front and stored whole (compressing to
         // memory is far slower): the lanes past them are overwritten by the next block
         // or left unread.
-        let mut below = keep;
+        let mut unassigned = keep;
         for (band, front) in fronts.iter_mut().enumerate().take(inner.len() + 1) {
             let lanes = match inner.get(band) {
                 Some(&bound) => {
                     let past = _mm512_cmpge_epu32_mask(cell, bound);
-                    let lanes = below & !past;
-                    below &= past;
+                    let lanes = unassigned & !past;
+                    unassigned &= past;
                     lanes
                 }
-                None => below,
+                None => unassigned,
             };
             let at = band * CHUNK + *front;
             // SAFETY: 16 entries from `at` are within the band's stretch of CHUNK, as its

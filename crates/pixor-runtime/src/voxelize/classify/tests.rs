@@ -177,3 +177,34 @@ fn a_frame_keeps_each_chunks_points_in_their_bands() {
     }
     assert_eq!(tally, definition_tally(&grid, &points));
 }
+
+/// A whole chunk kept in its last band fills that band's stretch to its very end: the
+/// vector paths' whole-vector stores must stop there. The output is longer than the
+/// stretches, with a sentinel past them.
+#[test]
+fn a_full_chunk_in_the_last_band_stays_within_its_stretch() {
+    let grid = grid(OutOfRange::Channels);
+    let inner_bounds: &[u32] = &[341, 682];
+    let points: Vec<[f32; 4]> = (0..CHUNK).map(|i| [0.05 + 0.1 * (i % 31) as f32, 0.95 + 0.1 * (i % 5) as f32, -2.45 + 0.1 * (i % 35) as f32, (i % 100) as f32 / 100.0]).collect();
+    let sentinel = 0xDEAD_BEEF;
+    let mut paths = vec![Path::Portable];
+    #[cfg(target_arch = "x86_64")]
+    {
+        paths.push(Path::Sse41);
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            paths.push(Path::Avx512);
+        }
+    }
+    for path in paths {
+        let len = 3 * CHUNK + 64;
+        let (mut cells, mut slots, mut reflectances) = (vec![sentinel; len], vec![sentinel; len], vec![f32::from_bits(sentinel); len]);
+        let mut counts = vec![0; 3];
+        let out = ChunkOut { cells: &mut cells, slots: &mut slots, reflectances: &mut reflectances, counts: &mut counts, inner_bounds };
+        let tally = classify_chunk_with(path, &grid, &points, out);
+        assert_eq!((tally, counts.as_slice()), (Tally::default(), &[0, 0, CHUNK][..]), "{path:?}");
+        assert!(cells[3 * CHUNK..].iter().chain(&slots[3 * CHUNK..]).all(|&v| v == sentinel), "{path:?} wrote past the last stretch");
+        assert!(reflectances[3 * CHUNK..].iter().all(|v| v.to_bits() == sentinel), "{path:?} wrote past the last stretch");
+        let ours: Vec<Kept> = (2 * CHUNK..3 * CHUNK).map(|i| (2, cells[i], slots[i], reflectances[i].to_bits())).collect();
+        assert_eq!(ours, definition(&grid, &points, inner_bounds)[0], "{path:?}");
+    }
+}
