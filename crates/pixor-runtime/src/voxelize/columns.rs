@@ -177,9 +177,10 @@ impl Columns {
         let bounds = kept.bounds();
         let frame = &mut frames[target];
         frame.bands.resize_with(bounds.len() - 1, ColumnSet::default);
-        // A band has no more columns than kept points, nor than cells.
-        for (set, bound) in frame.bands.iter_mut().zip(bounds.windows(2)) {
-            set.reserve(points.min((bound[1] - bound[0]) as usize), words, accumulate)?;
+        // A band has no more columns than its kept points, nor than its cells.
+        for (band, (set, bound)) in frame.bands.iter_mut().zip(bounds.windows(2)).enumerate() {
+            let band_points: usize = kept.band(band).map(|chunk| chunk.cells.len()).sum();
+            set.reserve(band_points.min((bound[1] - bound[0]) as usize), words, accumulate)?;
         }
         if accumulate {
             let jobs = split_by(accumulators, bounds, &mut frame.bands);
