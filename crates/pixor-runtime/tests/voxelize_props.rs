@@ -273,8 +273,7 @@ fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], naive: &[f32])
 /// Frames in pools of 2, 1 and 3 threads in turn: the voxelizer splits a frame into one
 /// band of cells per thread, whatever the machine's core count.
 fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), TestCaseError> {
-    let pools: Vec<rayon::ThreadPool> = [2, 1, 3].iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
-    check_config_sequence(&config(out_of_range), frames, &pools)
+    check_config_sequence(&config(out_of_range), frames, &pools(&[2, 1, 3]))
 }
 
 /// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask
@@ -287,8 +286,7 @@ const FINE_Z: Resolution = Resolution { xy: 0.1, z: 0.031_25 };
 /// parallel, changing from one frame to the next).
 fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
     let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, FINE_Z, FINE_SLICES, OutOfRange::Channels, CellAnchor::Center) };
-    let pools: Vec<rayon::ThreadPool> = threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
-    check_config_sequence(&config, frames, &pools)
+    check_config_sequence(&config, frames, &pools(threads))
 }
 
 /// Height slices of [`MID_Z`]: 58 flag channels, leaving 6 bits of the voxelizer's
@@ -300,8 +298,12 @@ const MID_Z: Resolution = Resolution { xy: 0.1, z: 0.0625 };
 
 fn check_mid_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
     let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, MID_Z, MID_SLICES, OutOfRange::Channels, CellAnchor::Center) };
-    let pools: Vec<rayon::ThreadPool> = threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect();
-    check_config_sequence(&config, frames, &pools)
+    check_config_sequence(&config, frames, &pools(threads))
+}
+
+/// One rayon pool per thread count.
+fn pools(threads: &[usize]) -> Vec<rayon::ThreadPool> {
+    threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect()
 }
 
 /// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are none.

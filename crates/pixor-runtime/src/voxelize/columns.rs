@@ -62,6 +62,13 @@ pub(super) struct Column<'a> {
     pub mask: &'a [u64],
 }
 
+impl Column<'_> {
+    /// The mean reflectance channel's value: the f64 mean of the file-order sum, as f32.
+    pub fn mean(&self) -> f32 {
+        (self.sum / f64::from(self.count)) as f32
+    }
+}
+
 impl ColumnSet {
     fn iter(&self, words: usize) -> impl Iterator<Item = Column<'_>> + Clone {
         self.entries[..self.len].iter().enumerate().map(move |(i, e)| {
@@ -207,7 +214,7 @@ impl Columns {
                         group[(plane - first) * cells + column.cell as usize] = flag;
                     }
                     if planes.contains(&reflectance_plane) {
-                        let mean = if flag == 0.0 { 0.0 } else { (column.sum / f64::from(column.count)) as f32 };
+                        let mean = if flag == 0.0 { 0.0 } else { column.mean() };
                         group[(reflectance_plane - first) * cells + column.cell as usize] = mean;
                     }
                 }

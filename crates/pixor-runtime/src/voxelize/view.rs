@@ -71,6 +71,6 @@ impl<'a> OccupiedColumn<'a> {
 
     /// The mean reflectance channel's value: the f64 mean, in file order, as f32.
     pub fn mean_reflectance(&self) -> f32 {
-        (self.column.sum / f64::from(self.column.count)) as f32
+        self.column.mean()
     }
 }
