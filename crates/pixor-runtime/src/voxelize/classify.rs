@@ -32,8 +32,17 @@ pub(super) const CHUNK: usize = 4096;
 /// band's stretch in each chunk is as long as the chunk.
 pub(super) const MAX_BANDS: usize = 8;
 
-/// Points sampled to place the band bounds: enough for bands within a few percent.
+/// Points ahead of those being classified whose cache lines the vector paths prefetch. The
+/// hardware prefetchers alone leave the loads waiting on memory (a frame's points, 16 bytes
+/// each, are mostly out of the caches when it is voxelized); 512 points ahead arrive in
+/// time (256 to 1,024 measured alike). Near the end of the points this fetches whatever
+/// lies past them, which a prefetch may do: it never faults.
+const PREFETCH_AHEAD: usize = 512;
+
+/// Points sampled to place the band bounds: enough for bands within a few percent. They
+/// are classified as one chunk.
 const BAND_SAMPLE: usize = 512;
+const _: () = assert!(BAND_SAMPLE <= CHUNK);
 
 /// A frame's kept points, column by column, sorted by band of cells within each chunk:
 /// band b of chunk i holds the first `counts[i * bands + b]` entries of each column's
@@ -47,7 +56,16 @@ pub(super) struct KeptPoints {
     reflectances: Vec<f32>,
     counts: Vec<usize>,
     bounds: Vec<u32>,
-    sample: Vec<u32>,
+    sample: Sample,
+}
+
+/// Scratch for [`KeptPoints::place_bounds`]: the sampled points, and their kept cells.
+#[derive(Debug, Default)]
+struct Sample {
+    points: Vec<[f32; 4]>,
+    cells: Vec<u32>,
+    slots: Vec<u32>,
+    reflectances: Vec<f32>,
 }
 
 /// One chunk's output: per band a stretch as long as [`CHUNK`] (band b's from
@@ -100,16 +118,25 @@ impl KeptPoints {
         self.bounds.clear();
         self.bounds.push(0);
         if bands > 1 && !points.is_empty() {
-            self.sample.clear();
             let step = points.len().div_ceil(BAND_SAMPLE);
-            self.sample.extend(points.iter().step_by(step).filter_map(|p| match grid.classify(p) {
-                PointCode::Kept { cell, .. } => Some(cell),
-                _ => None,
-            }));
-            self.sample.sort_unstable();
-            let n = self.sample.len();
+            // Copied out first: a loop of plain loads overlaps the sample's cache misses
+            // (one each), and the copies are classified as a chunk, without branches.
+            let sample = &mut self.sample;
+            sample.points.clear();
+            sample.points.extend(points.iter().step_by(step));
+            if sample.cells.len() < CHUNK {
+                sample.cells.resize(CHUNK, 0);
+                sample.slots.resize(CHUNK, 0);
+                sample.reflectances.resize(CHUNK, 0.0);
+            }
+            let mut kept = [0];
+            let out = ChunkOut { cells: &mut sample.cells, slots: &mut sample.slots, reflectances: &mut sample.reflectances, counts: &mut kept, inner_bounds: &[] };
+            classify_chunk(grid, &sample.points, out);
+            let cells = &mut sample.cells[..kept[0]];
+            cells.sort_unstable();
+            let n = cells.len();
             if n > 0 {
-                self.bounds.extend((1..bands).map(|b| self.sample[b * n / bands]));
+                self.bounds.extend((1..bands).map(|b| cells[b * n / bands]));
             }
         }
         self.bounds.push(grid.cells() as u32);
@@ -190,11 +217,18 @@ enum Path {
     Avx512,
 }
 
+/// Whether this CPU has what the AVX-512 path needs: AVX-512F, and POPCNT for counting
+/// lanes (without it each count is a dozen scalar instructions, a quarter of the loop).
+#[cfg(target_arch = "x86_64")]
+fn avx512_path_runs_here() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
+}
+
 /// The fastest path this CPU has (feature detection is cached by std).
 fn best_path() -> Path {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if avx512_path_runs_here() {
             return Path::Avx512;
         }
         if std::arch::is_x86_feature_detected!("sse4.1") {
@@ -225,7 +259,7 @@ fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkO
         }
         #[cfg(target_arch = "x86_64")]
         Path::Avx512 => {
-            assert!(std::arch::is_x86_feature_detected!("avx512f"), "the AVX-512 path on a CPU without it");
+            assert!(avx512_path_runs_here(), "the AVX-512 path on a CPU without AVX-512F and POPCNT");
             unsafe { avx512::classify(grid, points, out) }
         }
     }

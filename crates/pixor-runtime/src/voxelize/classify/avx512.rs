@@ -4,7 +4,7 @@ use std::arch::x86_64::*;
 
 use pixor_config::OutOfRange;
 
-use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS};
+use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH_AHEAD};
 
 /// As [`classify_portable`], sixteen points at a time, without branches: four loads of
 /// four points are transposed into x, y, z and reflectance vectors by two rounds of
@@ -12,7 +12,7 @@ use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS};
 /// A lane's band comes from unsigned compares of its cell with the inner band bounds.
 /// The last `len % 16` points go by the portable path. `out` is as
 /// [`super::classify_chunk_with`] checks it.
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,popcnt")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;
     let (x_min, y_min, z_min) = (_mm512_set1_ps(x_min), _mm512_set1_ps(y_min), _mm512_set1_ps(z_min));
@@ -38,6 +38,10 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
     let rest = blocks.remainder();
     for block in blocks {
         let p = block.as_ptr().cast::<f32>();
+        // See PREFETCH_AHEAD; a block is four cache lines of points.
+        for line in 0..4 {
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(4 * PREFETCH_AHEAD + 16 * line).cast());
+        }
         // SAFETY: a block is 16 points, 64 readable floats; the loads need no alignment.
         let (v0, v1, v2, v3) = unsafe { (_mm512_loadu_ps(p), _mm512_loadu_ps(p.add(16)), _mm512_loadu_ps(p.add(32)), _mm512_loadu_ps(p.add(48))) };
         let (xy_lo, zr_lo) = (_mm512_permutex2var_ps(v0, pick_xy, v1), _mm512_permutex2var_ps(v0, pick_zr, v1));

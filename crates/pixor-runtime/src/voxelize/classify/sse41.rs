@@ -4,7 +4,7 @@ use std::arch::x86_64::*;
 
 use pixor_config::OutOfRange;
 
-use super::{band_of, classify_portable, ChunkOut, Grid, Tally, CHUNK};
+use super::{band_of, classify_portable, ChunkOut, Grid, Tally, CHUNK, PREFETCH_AHEAD};
 
 /// As [`classify_portable`], four points at a time (transposed so that each vector
 /// holds one coordinate of four points), without branches; the last `len % 4` points by
@@ -24,6 +24,8 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
     let quads = points.chunks_exact(4);
     let rest = quads.remainder();
     for quad in quads {
+        // See PREFETCH_AHEAD; a quad is one cache line of points (or two halves).
+        _mm_prefetch::<_MM_HINT_T0>(quad.as_ptr().wrapping_add(PREFETCH_AHEAD).cast());
         // SAFETY: each [f32; 4] is 16 readable bytes; the loads need no alignment.
         let load = |i: usize| unsafe { _mm_loadu_ps(quad[i].as_ptr()) };
         let (mut x, mut y, mut z, mut r) = (load(0), load(1), load(2), load(3));

@@ -148,7 +148,7 @@ fn the_sse_path_keeps_what_the_scalar_definition_keeps() {
 fn the_avx512_path_keeps_what_the_scalar_definition_keeps() {
     #[cfg(target_arch = "x86_64")]
     {
-        if !std::arch::is_x86_feature_detected!("avx512f") {
+        if !avx512_path_runs_here() {
             eprintln!("skipped: this CPU has no AVX-512, the runtime classifies with SSE4.1 here");
             return;
         }
@@ -191,7 +191,7 @@ fn a_full_chunk_in_the_last_band_stays_within_its_stretch() {
     #[cfg(target_arch = "x86_64")]
     {
         paths.push(Path::Sse41);
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if avx512_path_runs_here() {
             paths.push(Path::Avx512);
         }
     }
