@@ -9,8 +9,10 @@
 //! has it, four through SSE4.1 otherwise. The vector paths transpose the points into one
 //! vector per coordinate, so that one subtract, one divide and one floor per axis give
 //! the lanes' indices with the same IEEE results as the scalar path, and they have no
-//! branch on whether a point is kept (half a KITTI sweep lies behind the sensor, in no
-//! predictable pattern).
+//! branch on whether a point is kept (kept and dropped points interleave in no pattern a
+//! predictor learns), only one on whether a whole vector lies outside the grid's x range:
+//! the half of each laser ring behind the sensor comes in long runs of those, which
+//! then skip the y and z divisions and the stores.
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;

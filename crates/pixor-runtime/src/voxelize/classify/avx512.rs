@@ -6,11 +6,12 @@ use pixor_config::OutOfRange;
 
 use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH_AHEAD};
 
-/// As [`classify_portable`], sixteen points at a time, without branches: four loads of
-/// four points are transposed into x, y, z and reflectance vectors by two rounds of
-/// permutes, and each output column receives the kept lanes, compressed, by one store.
-/// A lane's band comes from unsigned compares of its cell with the inner band bounds.
-/// The last `len % 16` points go by the portable path. `out` is as
+/// As [`classify_portable`], sixteen points at a time, without branches on a point: four
+/// loads of four points are transposed into x, y, z and reflectance vectors by two rounds
+/// of permutes, and each output column receives the kept lanes, compressed, by one store.
+/// A lane's band comes from unsigned compares of its cell with the inner band bounds. A
+/// block with no point in the grid's x range stops after x. The last `len % 16` points
+/// go by the portable path. `out` is as
 /// [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "avx512f,popcnt")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
@@ -55,9 +56,16 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         let nan_if_non_finite = _mm512_add_ps(_mm512_add_ps(_mm512_sub_ps(x, x), _mm512_sub_ps(y, y)), _mm512_add_ps(_mm512_sub_ps(z, z), _mm512_sub_ps(r, r)));
         let finite = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(nan_if_non_finite, zero);
         let tx = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(x, x_min), res_xy));
+        let in_x = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(tx, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tx, columns);
+        if finite & in_x == 0 {
+            // No lane within the grid's x range, so none kept: about half the blocks of a
+            // sweep, whose points behind the sensor come in long runs.
+            tally.non_finite += (!finite).count_ones() as usize;
+            tally.outside_grid += finite.count_ones() as usize;
+            continue;
+        }
         let ty = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(y, y_min), res_xy));
         let tz = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(z, z_min), res_z));
-        let in_x = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(tx, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tx, columns);
         let in_y = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(ty, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(ty, rows);
         let in_grid = in_x & in_y;
         let z_low = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tz, zero);

@@ -7,8 +7,9 @@ use pixor_config::OutOfRange;
 use super::{band_of, classify_portable, ChunkOut, Grid, Tally, CHUNK, PREFETCH_AHEAD};
 
 /// As [`classify_portable`], four points at a time (transposed so that each vector
-/// holds one coordinate of four points), without branches; the last `len % 4` points by
-/// the portable path. `out` is as [`super::classify_chunk_with`] checks it.
+/// holds one coordinate of four points), without branches on a point (a quad with no
+/// point in the grid's x range stops after x); the last `len % 4` points by the
+/// portable path. `out` is as [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "sse4.1")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;
@@ -34,9 +35,15 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         let nan_if_non_finite = _mm_add_ps(_mm_add_ps(_mm_sub_ps(x, x), _mm_sub_ps(y, y)), _mm_add_ps(_mm_sub_ps(z, z), _mm_sub_ps(r, r)));
         let finite = _mm_movemask_ps(_mm_cmpeq_ps(nan_if_non_finite, zero));
         let tx = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(x, x_min), res_xy));
+        let in_x = _mm_and_ps(_mm_cmpge_ps(tx, zero), _mm_cmplt_ps(tx, columns));
+        if finite & _mm_movemask_ps(in_x) == 0 {
+            // As in the AVX-512 path: no lane within the grid's x range, none kept.
+            tally.non_finite += (!finite & 0b1111).count_ones() as usize;
+            tally.outside_grid += finite.count_ones() as usize;
+            continue;
+        }
         let ty = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(y, y_min), res_xy));
         let tz = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(z, z_min), res_z));
-        let in_x = _mm_and_ps(_mm_cmpge_ps(tx, zero), _mm_cmplt_ps(tx, columns));
         let in_y = _mm_and_ps(_mm_cmpge_ps(ty, zero), _mm_cmplt_ps(ty, rows));
         let in_grid = _mm_movemask_ps(_mm_and_ps(in_x, in_y));
         let z_low = _mm_cmplt_ps(tz, zero);
