@@ -93,6 +93,9 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
                 }
                 None => unassigned,
             };
+            if lanes == 0 {
+                continue;
+            }
             let at = band * CHUNK + *front;
             // SAFETY: 16 entries from `at` are within the band's stretch of CHUNK, as its
             // front is at most the number of points before this block, and the block's
