@@ -10,8 +10,9 @@ use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH
 /// loads of four points are transposed into x, y, z and reflectance vectors by two rounds
 /// of permutes, and each output column receives the kept lanes, compressed, by one store.
 /// A lane's band comes from unsigned compares of its cell with the inner band bounds. A
-/// block with no point in the grid's x range stops after x. The last `len % 16` points
-/// go by the portable path. `out` is as
+/// block with no point in the grid's x range stops after x, and a band the block keeps
+/// no point in is not written (a sweep's consecutive points rarely change band). The
+/// last `len % 16` points go by the portable path. `out` is as
 /// [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "avx512f,popcnt")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
