@@ -226,18 +226,27 @@ fn avx512_path_runs_here() -> bool {
     std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
 }
 
-/// The fastest path this CPU has (feature detection is cached by std).
+/// The fastest path this CPU has, at most the one `PIXOR_VOXELIZE_SIMD` names
+/// (`sse4.1`, or `none` for the portable path; other values are ignored), which lets a
+/// machine with AVX-512 run and measure what other CPUs run. Decided once a process.
 fn best_path() -> Path {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if avx512_path_runs_here() {
-            return Path::Avx512;
+    static BEST: std::sync::OnceLock<Path> = std::sync::OnceLock::new();
+    *BEST.get_or_init(|| {
+        let cap = std::env::var("PIXOR_VOXELIZE_SIMD").unwrap_or_default();
+        if cap == "none" {
+            return Path::Portable;
         }
-        if std::arch::is_x86_feature_detected!("sse4.1") {
-            return Path::Sse41;
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx512_path_runs_here() && cap != "sse4.1" {
+                return Path::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("sse4.1") {
+                return Path::Sse41;
+            }
         }
-    }
-    Path::Portable
+        Path::Portable
+    })
 }
 
 /// The kept points of `points` (at most [`CHUNK`]) to the front of their band's stretch

@@ -4,11 +4,38 @@ use std::arch::x86_64::*;
 
 use pixor_config::OutOfRange;
 
-use super::{band_of, classify_portable, ChunkOut, Grid, Tally, CHUNK, PREFETCH_AHEAD};
+use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH_AHEAD};
+
+/// Per mask of four lanes, the byte shuffle that packs those lanes' 32-bit values to the
+/// front, in order.
+const PACK: [[u8; 16]; 16] = {
+    let mut table = [[0x80u8; 16]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let (mut to, mut lane) = (0, 0);
+        while lane < 4 {
+            if mask >> lane & 1 == 1 {
+                let mut byte = 0;
+                while byte < 4 {
+                    table[mask][4 * to + byte] = (4 * lane + byte) as u8;
+                    byte += 1;
+                }
+                to += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
 
 /// As [`classify_portable`], four points at a time (transposed so that each vector
 /// holds one coordinate of four points), without branches on a point (a quad with no
-/// point in the grid's x range stops after x); the last `len % 4` points by the
+/// point in the grid's x range stops after x, one with none kept after the tallies).
+/// The lanes' bands come from compares of their cells with the inner band bounds (as
+/// unsigned numbers: the sign bit flipped); a quad whose kept points share a band (all
+/// but a few in a sweep) packs them to the front with one byte shuffle per column and
+/// stores them whole, the others go lane by lane. The last `len % 4` points go by the
 /// portable path. `out` is as [`super::classify_chunk_with`] checks it.
 #[target_feature(enable = "sse4.1")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
@@ -21,6 +48,13 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
     let (below, above) = (_mm_set1_epi32(grid.slices as i32), _mm_set1_epi32(grid.slices as i32 + 1));
     let keep_outside_height = if grid.out_of_range == OutOfRange::Channels { 0b1111 } else { 0 };
     let zero = _mm_setzero_ps();
+    let sign = _mm_set1_epi32(i32::MIN);
+    let mut bounds = [_mm_setzero_si128(); MAX_BANDS];
+    for (vector, &bound) in bounds.iter_mut().zip(out.inner_bounds) {
+        *vector = _mm_xor_si128(_mm_set1_epi32(bound as i32), sign);
+    }
+    let inner = &bounds[..out.inner_bounds.len()];
+    let mut fronts = [0usize; MAX_BANDS];
     let mut tally = Tally::default();
     let quads = points.chunks_exact(4);
     let rest = quads.remainder();
@@ -57,23 +91,46 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         tally.non_finite += (!finite & 0b1111).count_ones() as usize;
         tally.outside_grid += (finite & !in_grid & 0b1111).count_ones() as usize;
         tally.outside_height += (finite & in_grid & !in_height).count_ones() as usize;
-        let (mut cells, mut slots, mut reflectances) = ([0u32; 4], [0u32; 4], [0f32; 4]);
-        // SAFETY: each array is 16 writable bytes; the stores need no alignment.
-        unsafe {
-            _mm_storeu_si128(cells.as_mut_ptr().cast(), cell);
-            _mm_storeu_si128(slots.as_mut_ptr().cast(), slot);
-            _mm_storeu_ps(reflectances.as_mut_ptr(), r);
+        if keep == 0 {
+            continue;
         }
-        for lane in 0..4 {
-            // Written whatever the point; only a kept one moves its band's front on. In
-            // bounds: a band's count never passes the index of the point being classified.
-            let band = band_of(cells[lane], out.inner_bounds);
-            let at = band * CHUNK + out.counts[band];
-            out.cells[at] = cells[lane];
-            out.slots[at] = slots[lane];
-            out.reflectances[at] = reflectances[lane];
-            out.counts[band] += ((keep >> lane) & 1) as usize;
+        // Per lane, how many inner bounds its cell is at or past.
+        let biased = _mm_xor_si128(cell, sign);
+        let band = inner.iter().fold(_mm_setzero_si128(), |band, &bound| _mm_add_epi32(band, _mm_add_epi32(_mm_cmpgt_epi32(bound, biased), _mm_set1_epi32(1))));
+        let mut bands = [0u32; 4];
+        // SAFETY: 16 writable bytes; the store needs no alignment.
+        unsafe { _mm_storeu_si128(bands.as_mut_ptr().cast(), band) };
+        let first_band = bands[keep.trailing_zeros() as usize];
+        let same_band = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(band, _mm_set1_epi32(first_band as i32))));
+        if same_band & keep == keep {
+            let at = first_band as usize * CHUNK + fronts[first_band as usize];
+            // SAFETY: 16 bytes of the table; 4 entries from `at` are within the band's
+            // stretch, as its front is at most the number of points before this quad.
+            unsafe {
+                let pack = _mm_loadu_si128(PACK[keep as usize].as_ptr().cast());
+                _mm_storeu_si128(out.cells.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(cell, pack));
+                _mm_storeu_si128(out.slots.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(slot, pack));
+                _mm_storeu_si128(out.reflectances.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(_mm_castps_si128(r), pack));
+            }
+            fronts[first_band as usize] += keep.count_ones() as usize;
+        } else {
+            let (mut cells, mut slots, mut reflectances) = ([0u32; 4], [0u32; 4], [0f32; 4]);
+            // SAFETY: each array is 16 writable bytes; the stores need no alignment.
+            unsafe {
+                _mm_storeu_si128(cells.as_mut_ptr().cast(), cell);
+                _mm_storeu_si128(slots.as_mut_ptr().cast(), slot);
+                _mm_storeu_ps(reflectances.as_mut_ptr(), r);
+            }
+            for lane in (0..4).filter(|lane| keep >> lane & 1 == 1) {
+                let band = bands[lane] as usize;
+                let at = band * CHUNK + fronts[band];
+                out.cells[at] = cells[lane];
+                out.slots[at] = slots[lane];
+                out.reflectances[at] = reflectances[lane];
+                fronts[band] += 1;
+            }
         }
     }
+    out.counts.copy_from_slice(&fronts[..out.counts.len()]);
     tally.merge(classify_portable(grid, rest, out))
 }
