@@ -10,7 +10,8 @@ fi
 export PIXOR_REQUIRE_PYTHON=1
 cargo test --workspace --locked
 # The voxelizer's path is chosen once a process: run its whole-frame tests again on the
-# SSE4.1 and the portable paths, which CPUs without AVX-512 (or not x86) take.
+# SSE4.1 and the portable paths, which CPUs without AVX-512 (or not x86) take
+# (--workspace, as above: the same features, so nothing is built again).
 for simd in sse4.1 none; do
-    PIXOR_VOXELIZE_SIMD=$simd cargo test --locked -p pixor-runtime --test voxelize_reference --test voxelize_props
+    PIXOR_VOXELIZE_SIMD=$simd cargo test --workspace --locked --test voxelize_reference --test voxelize_props
 done
