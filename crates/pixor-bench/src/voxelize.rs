@@ -152,7 +152,7 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
 
     let shape = voxelizer.shape();
     println!(
-        "voxelizer: {} grid {}×{}×{} ({:.1} M floats), {} frame(s); Rust {} thread(s), reused buffer, {} passes; numpy 1 thread, {} calls a frame, alternating with the Rust passes",
+        "voxelizer: {} grid {}×{}×{} ({:.1} M floats), {} frame(s); Rust {} thread(s), {} classification, reused buffer, {} passes; numpy 1 thread, {} calls a frame, alternating with the Rust passes",
         args.model.display(),
         shape[1],
         shape[2],
@@ -160,6 +160,7 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         voxelizer.tensor_len() as f64 / 1e6,
         frames.len(),
         threads,
+        pixor_runtime::voxelize::classification_path(),
         args.runs,
         args.reference_runs,
     );

@@ -10,8 +10,27 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
-use pixor_runtime::voxelize::{voxelize_naive, VoxelizeError, Voxelizer};
+use pixor_runtime::voxelize::{classification_path, voxelize_naive, VoxelizeError, Voxelizer};
 use support::{assert_same_bits, config, paper, philip_huang, read_bin, stem, write_bin, Reference, KITTI_ROI};
+
+/// The test command runs this file again under `PIXOR_VOXELIZE_SIMD=sse4.1` and `none`:
+/// those runs must test the path they name, and a plain run the CPU's best.
+#[test]
+fn the_classification_path_is_the_best_the_cpu_has_or_the_one_named() {
+    let path = classification_path();
+    match std::env::var("PIXOR_VOXELIZE_SIMD").as_deref() {
+        Ok("none") => assert_eq!(path, "portable"),
+        #[cfg(target_arch = "x86_64")]
+        Ok("sse4.1") => assert_eq!(path, "sse4.1", "every x86-64 CPU this runs on has SSE4.1"),
+        #[cfg(target_arch = "x86_64")]
+        _ => {
+            let avx512 = std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt");
+            assert_eq!(path, if avx512 { "avx512" } else { "sse4.1" });
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => assert_eq!(path, "portable"),
+    }
+}
 
 #[test]
 fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {

@@ -209,6 +209,18 @@ impl KeptPoints {
     }
 }
 
+/// The name of the classification path this process runs: `avx512`, `sse4.1` or
+/// `portable` (see [`best_path`]).
+pub fn path_name() -> &'static str {
+    match best_path() {
+        Path::Portable => "portable",
+        #[cfg(target_arch = "x86_64")]
+        Path::Sse41 => "sse4.1",
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => "avx512",
+    }
+}
+
 /// Which implementation classifies a chunk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Path {
