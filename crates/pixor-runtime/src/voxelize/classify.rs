@@ -211,7 +211,7 @@ impl KeptPoints {
 
 /// The name of the classification path this process runs: `avx512`, `sse4.1` or
 /// `portable` (see [`best_path`]).
-pub fn path_name() -> &'static str {
+pub fn classification_path() -> &'static str {
     match best_path() {
         Path::Portable => "portable",
         #[cfg(target_arch = "x86_64")]

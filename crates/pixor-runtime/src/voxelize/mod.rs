@@ -47,7 +47,7 @@ use classify::KeptPoints;
 use columns::Columns;
 use grid::Grid;
 
-pub use classify::path_name as classification_path;
+pub use classify::classification_path;
 pub use naive::voxelize_naive;
 pub use view::{OccupiedColumn, VoxelColumns};
 
