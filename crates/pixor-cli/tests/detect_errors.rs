@@ -76,3 +76,30 @@ fn kitti_format_without_calibration_is_a_usage_error() {
     let o = pixor(&["detect", "--model", "m.onnx", "--format", "kitti", "x.bin"]);
     one_line_error(&o, &["--calib-dir"]);
 }
+
+#[test]
+fn a_mistyped_kernel_override_is_refused_in_one_line_naming_the_variable() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("small.onnx");
+    small_paper_network().write_onnx(&model).unwrap();
+    let bin = pixor_testkit::kitti_dir().join("velodyne/000001.bin");
+    for (variable, typo, accepted) in [("PIXOR_VOXELIZE_SIMD", "sse41", "sse4.1, none"), ("PIXOR_DIRECT_CONV", "off", "0 to turn")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
+            .env(variable, typo)
+            .args([OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), "--out".as_ref(), dir.path().join("out").as_os_str(), bin.as_os_str()])
+            .output()
+            .unwrap();
+        one_line_error(&o, &[&format!("{variable}=\"{typo}\""), accepted]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!dir.path().join("out/000001.json").exists(), "{variable}={typo}: detect wrote output anyway");
+    }
+    // The values it takes still run.
+    let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
+        .env("PIXOR_VOXELIZE_SIMD", "sse4.1")
+        .env("PIXOR_DIRECT_CONV", "1")
+        .args([OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), "--out".as_ref(), dir.path().join("out").as_os_str(), bin.as_os_str()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -95,6 +95,8 @@ impl Detector {
 
     /// As [`Self::load`], from the model's bytes; `path` names it in errors.
     pub fn from_bytes(bytes: &[u8], path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        // Before the model: a mistyped kernel override is the caller's error, not the file's.
+        crate::environment::check()?;
         let (config, proto) = crate::model::check_bytes(bytes, path)?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);

@@ -33,9 +33,10 @@ const PREFETCH_TILES: usize = 2;
 
 /// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
 /// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s on tract and the
-/// 1×1s on sgemm, as on a CPU without AVX-512).
+/// 1×1s on sgemm, as on a CPU without AVX-512; see [`crate::environment`], whose check
+/// [`crate::Detector`] runs first, so that a value it does not take never gets here).
 pub(crate) fn available() -> bool {
-    cpu_has_avx512() && std::env::var_os("PIXOR_DIRECT_CONV").is_none_or(|v| v != "0")
+    cpu_has_avx512() && crate::environment::direct_conv_allowed().unwrap_or(true)
 }
 
 /// Whether the CPU can run [`DirectConv`] at all.

@@ -22,6 +22,7 @@ pub mod backend;
 pub mod decode;
 pub mod encode;
 pub mod detector;
+pub mod environment;
 pub mod model;
 pub mod network;
 mod direct_conv;
@@ -44,6 +45,8 @@ pub enum RuntimeError {
     Model { path: String, reason: String },
     #[error(transparent)]
     Voxelize(#[from] voxelize::VoxelizeError),
+    #[error(transparent)]
+    Environment(#[from] environment::EnvironmentError),
     #[error("network: {0}")]
     Network(String),
     #[error("{0}")]

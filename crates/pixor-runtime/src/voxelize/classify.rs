@@ -26,6 +26,7 @@ use std::collections::TryReserveError;
 use rayon::prelude::*;
 
 use super::grid::{Grid, PointCode};
+use crate::environment::{self, SimdCap};
 
 /// Points classified per rayon task; below this, splitting costs more than it saves.
 pub(super) const CHUNK: usize = 4096;
@@ -239,18 +240,19 @@ fn avx512_path_runs_here() -> bool {
 }
 
 /// The fastest path this CPU has, at most the one `PIXOR_VOXELIZE_SIMD` names
-/// (`sse4.1`, or `none` for the portable path; other values are ignored), which lets a
-/// machine with AVX-512 run and measure what other CPUs run. Decided once a process.
+/// (`sse4.1`, or `none` for the portable path), which lets a machine with AVX-512 run
+/// and measure what other CPUs run. Decided once a process. A value the variable does
+/// not take never gets here: [`crate::voxelize::Voxelizer::new`] refuses it.
 fn best_path() -> Path {
     static BEST: std::sync::OnceLock<Path> = std::sync::OnceLock::new();
     *BEST.get_or_init(|| {
-        let cap = std::env::var("PIXOR_VOXELIZE_SIMD").unwrap_or_default();
-        if cap == "none" {
+        let cap = environment::voxelize_simd_cap().unwrap_or(SimdCap::Best);
+        if cap == SimdCap::Portable {
             return Path::Portable;
         }
         #[cfg(target_arch = "x86_64")]
         {
-            if avx512_path_runs_here() && cap != "sse4.1" {
+            if avx512_path_runs_here() && cap == SimdCap::Best {
                 return Path::Avx512;
             }
             if std::arch::is_x86_feature_detected!("sse4.1") {

@@ -61,6 +61,8 @@ pub enum VoxelizeError {
     BufferLength { actual: usize, expected: usize, shape: [usize; 4] },
     #[error("voxelizer: a cloud of {points} points is more than the {} a frame may hold", u32::MAX)]
     TooManyPoints { points: usize },
+    #[error("voxelizer: {0}")]
+    Environment(crate::environment::EnvironmentError),
     #[error("voxelizer: cannot allocate scratch for {len} {what}: {source}")]
     Allocation { what: &'static str, len: usize, source: TryReserveError },
 }
@@ -111,6 +113,7 @@ fn zeroed<T: Clone + Default>(len: usize, what: &'static str) -> Result<Vec<T>, 
 impl Voxelizer {
     /// A voxelizer for `config`'s grid and channel layout ([`DetectorConfig::layout`]).
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
+        crate::environment::voxelize_simd_cap().map_err(VoxelizeError::Environment)?;
         let grid = Grid::from_config(config)?;
         let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column scratch", grid.cells()))?;
         Ok(Voxelizer { grid, kept: KeptPoints::default(), columns })
