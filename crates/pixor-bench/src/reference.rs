@@ -50,8 +50,36 @@ pub fn python(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
 
 /// Runs `bench_reference.py <what> <args>` and parses its JSON.
 pub fn run(python: &Path, what: &str, args: &[OsString]) -> anyhow::Result<Vec<ReferenceItem>> {
+    run_with(python, what, args, &NumpySetting::DEFAULT)
+}
+
+/// How numpy is set up for a run: its default, or an environment variable set.
+#[derive(Debug, Clone, Copy)]
+pub struct NumpySetting {
+    /// As a table prints it.
+    pub name: &'static str,
+    /// A variable set for the interpreter (and removed for the default setting).
+    pub variable: &'static str,
+    pub value: Option<&'static str>,
+}
+
+impl NumpySetting {
+    pub const DEFAULT: NumpySetting = NumpySetting { name: "numpy's default (huge pages)", variable: "NUMPY_MADVISE_HUGEPAGE", value: None };
+    /// numpy asks the kernel for huge pages for large arrays by default; where the kernel
+    /// must compact memory to find them a call can take 10× longer, and without them the
+    /// 85 MB tensor's first touches were faster here too (measured 2026-12-14).
+    pub const NO_HUGE_PAGES: NumpySetting = NumpySetting { name: "NUMPY_MADVISE_HUGEPAGE=0", variable: "NUMPY_MADVISE_HUGEPAGE", value: Some("0") };
+}
+
+/// As [`run`], numpy set up as `setting` says.
+pub fn run_with(python: &Path, what: &str, args: &[OsString], setting: &NumpySetting) -> anyhow::Result<Vec<ReferenceItem>> {
     let script = pixor_testkit::workspace_root().join("tools/bench_reference.py");
-    let out = Command::new(python)
+    let mut command = Command::new(python);
+    match setting.value {
+        Some(value) => command.env(setting.variable, value),
+        None => command.env_remove(setting.variable),
+    };
+    let out = command
         .arg(&script)
         .arg(what)
         .args(args)

@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 use pixor_runtime::voxelize::{VoxelStats, Voxelizer};
 
 use crate::frames::{frame_paths, model_config, read_frames};
-use crate::reference::{self, ReferenceItem, ReferenceVoxelStats};
+use crate::reference::{self, NumpySetting, ReferenceItem, ReferenceVoxelStats};
 use crate::stats::{fmt_ms, ratio, verdict, Summary};
 
 #[derive(clap::Args)]
@@ -21,8 +21,9 @@ pub struct VoxelizeArgs {
     /// Timed passes of the Rust voxelizer (and of zeroing) over the frames.
     #[arg(long, default_value_t = 20)]
     runs: usize,
-    /// Timed calls of the numpy reference per frame, each in its own interpreter after one
-    /// untimed call, alternating with blocks of the Rust passes.
+    /// Timed calls of the numpy reference per frame and setting (its default, and without
+    /// huge pages), each in its own interpreter after one untimed call, alternating with
+    /// blocks of the Rust passes. The faster setting is the reference.
     #[arg(long, default_value_t = 3)]
     reference_runs: usize,
     /// Untimed passes of the Rust side first.
@@ -80,7 +81,10 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     ];
     py_args.extend(frames.iter().map(|f| f.path.clone().into_os_string()));
     let python = reference::python(args.python.as_deref())?;
-    let mut numpy: Vec<ReferenceItem> = Vec::new();
+    // numpy's speed here depends on whether it asks for huge pages (its default): the
+    // reference is whichever setting is faster in this run, the other is printed beside it.
+    let settings = [NumpySetting::DEFAULT, NumpySetting::NO_HUGE_PAGES];
+    let mut numpy_by_setting: Vec<Vec<ReferenceItem>> = settings.iter().map(|_| Vec::new()).collect();
     let mut scratch = vec![1.0f32; voxelizer.tensor_len()];
     // Blocks of Rust passes alternate with numpy calls, so that a change of load on the
     // machine during the run reaches both sides.
@@ -132,27 +136,38 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        let answer = reference::run(&python, "voxelize", &py_args)?;
-        if answer.len() != frames.len() {
-            bail!(
-                "the numpy reference timed {} frames, not {}",
-                answer.len(),
-                frames.len()
-            );
-        }
-        if numpy.is_empty() {
-            numpy = answer;
-        } else {
-            for (all, one) in numpy.iter_mut().zip(answer) {
-                all.seconds.extend(one.seconds);
+        for (setting, numpy) in settings.iter().zip(&mut numpy_by_setting) {
+            let answer = reference::run_with(&python, "voxelize", &py_args, setting)?;
+            if answer.len() != frames.len() {
+                bail!("the numpy reference ({}) timed {} frames, not {}", setting.name, answer.len(), frames.len());
+            }
+            if numpy.is_empty() {
+                *numpy = answer;
+            } else {
+                for (all, one) in numpy.iter_mut().zip(answer) {
+                    all.seconds.extend(one.seconds);
+                }
             }
         }
     }
     drop(scratch);
 
+    let mut medians = Vec::new();
+    for numpy in &numpy_by_setting {
+        let calls: Vec<f64> = numpy.iter().flat_map(|item| item.ms()).collect();
+        medians.push(Summary::of_ms(&calls).context("no numpy timings")?.median_ms);
+    }
+    let fastest = (0..settings.len()).min_by(|&a, &b| medians[a].total_cmp(&medians[b])).unwrap_or(0);
+    // The other setting's statistics are checked too: both must have voxelized alike.
+    for (setting, numpy) in settings.iter().zip(&numpy_by_setting) {
+        for (frame, (t, reference)) in frames.iter().zip(times.iter().zip(numpy)) {
+            check_stats(&frame.name, &t.stats, reference.stats.as_ref()).with_context(|| setting.name)?;
+        }
+    }
+    let numpy = std::mem::take(&mut numpy_by_setting[fastest]);
     let shape = voxelizer.shape();
     println!(
-        "voxelizer: {} grid {}×{}×{} ({:.1} M floats), {} frame(s); Rust {} thread(s), {} classification, reused buffer, {} passes; numpy 1 thread, {} calls a frame, alternating with the Rust passes",
+        "voxelizer: {} grid {}×{}×{} ({:.1} M floats), {} frame(s); Rust {} thread(s), {} classification, reused buffer, {} passes; numpy 1 thread, {} calls a frame in each of two settings, alternating with the Rust passes",
         args.model.display(),
         shape[1],
         shape[2],
@@ -164,6 +179,8 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         args.runs,
         args.reference_runs,
     );
+    let each: Vec<String> = settings.iter().zip(&medians).map(|(s, m)| format!("{} {} ms", s.name, fmt_ms(*m))).collect();
+    println!("numpy, median a call: {}; the reference below is the faster, {}", each.join(", "), settings[fastest].name);
     println!("rust columns: the occupied columns only, what the tract path's sparse stem reads; rust dense: also the dense tensor, what onnxruntime and --plain-graph read");
     println!("medians in ms [p10–p90]");
     let row = |name: &str, points: &str, n: &Summary, c: &Summary, d: &Summary, z: &Summary| {
