@@ -174,7 +174,19 @@ impl DirectConv {
                             // its writes are the pixels (y, x0..x0 + width) of the block's
                             // channels below `out_channels`, which no other piece writes
                             // (pieces partition output rows or pixels).
-                            unsafe { self.tile(x, residual, out_ptr.0, grids, block, y, x0, width) };
+                            // Kernel and stride as constants: the tap loops unroll and the
+                            // load masks stay in registers. As run-time values the 1×1s ran
+                            // at half the speed (192→48 over 200×175 at 1 thread: 57 against
+                            // 108 GFLOP/s; the header's 3×3 99 against 132).
+                            unsafe {
+                                match (g.kernel, g.stride) {
+                                    (1, 1) => self.tile::<1, 1>(x, residual, out_ptr.0, grids, block, y, x0, width),
+                                    (1, 2) => self.tile::<1, 2>(x, residual, out_ptr.0, grids, block, y, x0, width),
+                                    (3, 1) => self.tile::<3, 1>(x, residual, out_ptr.0, grids, block, y, x0, width),
+                                    (3, 2) => self.tile::<3, 2>(x, residual, out_ptr.0, grids, block, y, x0, width),
+                                    _ => unreachable!("DirectConv::new takes kernels 1 and 3, strides 1 and 2"),
+                                }
+                            };
                         }
                     }
                 }
@@ -191,10 +203,11 @@ impl DirectConv {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, y: usize, x0: usize, width: usize) {
+    unsafe fn tile<const K: usize, const S: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, y: usize, x0: usize, width: usize) {
         use std::arch::x86_64::*;
         let g = self.geometry;
-        let (k, s) = (g.kernel, g.stride);
+        debug_assert_eq!((g.kernel, g.stride), (K, S));
+        let (k, s) = (K, S);
         let pad = (k / 2) as isize;
         let in_plane = grids.in_rows * grids.in_columns;
         let out_plane = grids.out_rows * grids.out_columns;
@@ -300,7 +313,7 @@ impl DirectConv {
 
     #[cfg(not(target_arch = "x86_64"))]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: usize, _: usize, _: usize) {
+    unsafe fn tile<const K: usize, const S: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: usize, _: usize, _: usize) {
         unreachable!("cpu_has_avx512() is false off x86_64")
     }
 }
