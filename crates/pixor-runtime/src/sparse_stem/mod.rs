@@ -14,6 +14,7 @@
 //! The exported ONNX is untouched: this is derived from it at load time, and `pixor
 //! verify` checks the result against onnxruntime running the whole graph.
 
+mod accumulate;
 mod activity;
 mod pattern;
 
@@ -23,6 +24,7 @@ use tract_onnx::pb;
 
 use crate::voxelize::VoxelColumns;
 
+use accumulate::Path;
 use activity::Activity;
 use pattern::StemLayer;
 
@@ -43,6 +45,7 @@ pub struct SparseStem {
     /// The non-zero (channel, value)s of the occupied columns.
     values: Vec<(u32, f32)>,
     activity: Activity,
+    path: Path,
     /// What the last frame computed, per layer: the cells to put back.
     previous: Vec<Vec<u32>>,
     scratch: Vec<f32>,
@@ -65,13 +68,14 @@ impl SparseStem {
             let mut acc = layer.bias.clone();
             if let Some(input) = background.last() {
                 for tap in 0..9 {
-                    layer.accumulate(tap, input.iter().copied().enumerate(), &mut acc);
+                    layer.accumulate(Path::Portable, tap, input.iter().copied().enumerate(), &mut acc);
                 }
             }
             relu_in_place(&mut acc);
             background.push(acc);
         }
         Some(SparseStem {
+            path: Path::for_layers(&layers),
             activity: Activity::new(rows, columns, layers.len()),
             previous: vec![Vec::new(); layers.len()],
             layers,
@@ -192,7 +196,7 @@ impl SparseStem {
         self.scratch.clear();
         self.scratch.resize(active.len() * width, 0.0);
         let (rows, columns) = (self.rows as isize, self.columns as isize);
-        let (slots, occupied, values, hidden) = (&self.slots, &self.occupied, &self.values, &self.hidden);
+        let (slots, occupied, values, hidden, path) = (&self.slots, &self.occupied, &self.values, &self.hidden, self.path);
         let hidden_width = if k > 0 { self.layers[k - 1].out_channels } else { 0 };
         self.scratch.par_chunks_mut(width).zip(active.par_iter()).for_each(|(acc, &cell)| {
             acc.copy_from_slice(&layer.bias);
@@ -213,11 +217,11 @@ impl SparseStem {
                         if slot != 0 {
                             let (_, start, end) = occupied[slot as usize - 1];
                             let column = values[start as usize..end as usize].iter().map(|&(c, v)| (c as usize, v));
-                            layer.accumulate(tap, column, acc);
+                            layer.accumulate(path, tap, column, acc);
                         }
                     } else {
                         let input = &hidden[n * hidden_width..(n + 1) * hidden_width];
-                        layer.accumulate(tap, input.iter().copied().enumerate(), acc);
+                        layer.accumulate(path, tap, input.iter().copied().enumerate(), acc);
                     }
                 }
             }

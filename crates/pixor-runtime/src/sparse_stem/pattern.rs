@@ -17,20 +17,6 @@ pub(super) struct StemLayer {
     pub output: String,
 }
 
-impl StemLayer {
-    /// `Σ_c W[tap][c][..] × input[c]` added to `acc`.
-    #[inline]
-    pub fn accumulate(&self, tap: usize, input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
-        let block = &self.weights[tap * self.in_channels * self.out_channels..(tap + 1) * self.in_channels * self.out_channels];
-        for (c, v) in input {
-            let w = &block[c * self.out_channels..(c + 1) * self.out_channels];
-            for (a, &w) in acc.iter_mut().zip(w) {
-                *a += v * w;
-            }
-        }
-    }
-}
-
 /// The unit reading `input` (with `in_channels` channels), if it is one.
 fn unit(graph: &pb::GraphProto, input: &str, in_channels: usize) -> Option<StemLayer> {
     let conv = sole_consumer(graph, input)?;

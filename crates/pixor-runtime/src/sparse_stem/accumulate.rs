@@ -1,0 +1,133 @@
+//! The stem's multiply-accumulate: for each (input channel, value), a row of weights into a cell's outputs.
+//!
+//! This is where the stem spends its time (the second layer reads 32 channels over nine
+//! taps at every cell within two of a point, some 20% of a KITTI sweep's grid). The
+//! portable loop compiles to the x86-64 baseline's four-lane SSE; where the CPU has
+//! AVX-512 (and `PIXOR_DIRECT_CONV` does not turn the runtime's AVX-512 kernels off)
+//! a cell's outputs stay in up to four 16-lane registers through a tap's inputs, with
+//! fused multiply-adds. The two round differently (fused or not), within the
+//! tolerances `pixor verify` checks the stem with.
+
+use super::pattern::StemLayer;
+
+/// Which multiply-accumulate a stem runs, chosen once when it is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Path {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Path {
+    /// AVX-512 where it runs and the layers' widths suit it (a multiple of 16, at most 64).
+    pub fn for_layers(layers: &[StemLayer]) -> Path {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let widths_suit = layers.iter().all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
+            if widths_suit && crate::direct_conv::available() {
+                return Path::Avx512;
+            }
+        }
+        let _ = layers;
+        Path::Portable
+    }
+}
+
+impl StemLayer {
+    /// `Σ_c W[tap][c][..] × input[c]` added to `acc` (`out_channels` long).
+    #[inline]
+    pub fn accumulate(&self, path: Path, tap: usize, input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+        let width = self.in_channels * self.out_channels;
+        let block = &self.weights[tap * width..(tap + 1) * width];
+        match path {
+            Path::Portable => accumulate_portable(block, self.out_channels, input, acc),
+            // SAFETY: Path::Avx512 is chosen only where the CPU has AVX-512F
+            // (direct_conv::available) and for widths of 16, 32, 48 or 64.
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512 => unsafe {
+                match self.out_channels {
+                    16 => accumulate_avx512::<1>(block, input, acc),
+                    32 => accumulate_avx512::<2>(block, input, acc),
+                    48 => accumulate_avx512::<3>(block, input, acc),
+                    _ => accumulate_avx512::<4>(block, input, acc),
+                }
+            },
+        }
+    }
+}
+
+fn accumulate_portable(block: &[f32], out_channels: usize, input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+    for (c, v) in input {
+        let w = &block[c * out_channels..(c + 1) * out_channels];
+        for (a, &w) in acc.iter_mut().zip(w) {
+            *a += v * w;
+        }
+    }
+}
+
+/// `acc` is `16 * VECTORS` outputs; `block` a row of as many weights per input channel.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let width = 16 * VECTORS;
+    assert_eq!(acc.len(), width, "stem accumulate: {} outputs for {VECTORS} vectors", acc.len());
+    let mut sums = [_mm512_setzero_ps(); VECTORS];
+    for (v, sum) in sums.iter_mut().enumerate() {
+        // SAFETY: acc holds 16 * VECTORS floats (asserted above).
+        *sum = unsafe { _mm512_loadu_ps(acc.as_ptr().add(16 * v)) };
+    }
+    for (c, value) in input {
+        let row = &block[c * width..(c + 1) * width];
+        let broadcast = _mm512_set1_ps(value);
+        for (v, sum) in sums.iter_mut().enumerate() {
+            // SAFETY: row is 16 * VECTORS floats (a checked slice).
+            *sum = _mm512_fmadd_ps(broadcast, unsafe { _mm512_loadu_ps(row.as_ptr().add(16 * v)) }, *sum);
+        }
+    }
+    for (v, sum) in sums.iter().enumerate() {
+        // SAFETY: as the loads above.
+        unsafe { _mm512_storeu_ps(acc.as_mut_ptr().add(16 * v), *sum) };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layer(in_channels: usize, out_channels: usize) -> StemLayer {
+        let weights = (0..9 * in_channels * out_channels).map(|i| ((i * 7919 % 1013) as f32 / 1013.0) - 0.5).collect();
+        StemLayer { in_channels, out_channels, weights, bias: vec![0.0; out_channels], output: String::new() }
+    }
+
+    /// The vector path against the portable one, in f64 where exactness matters: the
+    /// two differ only by rounding (fused multiply-adds), bounded by the terms' sizes.
+    #[test]
+    fn every_width_the_vector_path_takes_agrees_with_the_portable_loop() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            for out in [16, 32, 48, 64] {
+                let l = layer(38, out);
+                let input: Vec<(usize, f32)> = [(0, 1.0), (5, 1.0), (17, -0.25), (37, 0.731)].into_iter().collect();
+                for tap in [0, 4, 8] {
+                    let start: Vec<f32> = (0..out).map(|o| o as f32 * 0.01).collect();
+                    let (mut portable, mut vector) = (start.clone(), start.clone());
+                    l.accumulate(Path::Portable, tap, input.iter().copied(), &mut portable);
+                    l.accumulate(Path::Avx512, tap, input.iter().copied(), &mut vector);
+                    for o in 0..out {
+                        let exact: f64 = start[o] as f64 + input.iter().map(|&(c, v)| v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).sum::<f64>();
+                        let bound = 4.0 * f32::EPSILON as f64 * (start[o].abs() as f64 + input.iter().map(|&(c, v)| (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).abs()).sum::<f64>());
+                        assert!((vector[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, output {o}: vector {} exact {exact}", vector[o]);
+                        assert!((portable[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, output {o}: portable {} exact {exact}", portable[o]);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn widths_the_vector_path_cannot_take_stay_portable() {
+        assert_eq!(Path::for_layers(&[layer(38, 24)]), Path::Portable);
+        assert_eq!(Path::for_layers(&[layer(38, 32), layer(32, 80)]), Path::Portable);
+    }
+}
