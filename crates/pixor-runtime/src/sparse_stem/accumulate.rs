@@ -66,28 +66,41 @@ fn accumulate_portable(block: &[f32], out_channels: usize, input: impl Iterator<
 }
 
 /// `acc` is `16 * VECTORS` outputs; `block` a row of as many weights per input channel.
+/// Four sets of sums, taking the inputs in turn, summed at the end: one set would chain
+/// every multiply-add of a cell on the one before it (four cycles each; the second
+/// layer's 288 a cell took 1,150 cycles that way).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
     use std::arch::x86_64::*;
     let width = 16 * VECTORS;
     assert_eq!(acc.len(), width, "stem accumulate: {} outputs for {VECTORS} vectors", acc.len());
-    let mut sums = [_mm512_setzero_ps(); VECTORS];
-    for (v, sum) in sums.iter_mut().enumerate() {
+    let mut sums = [[_mm512_setzero_ps(); VECTORS]; 4];
+    for (v, sum) in sums[0].iter_mut().enumerate() {
         // SAFETY: acc holds 16 * VECTORS floats (asserted above).
         *sum = unsafe { _mm512_loadu_ps(acc.as_ptr().add(16 * v)) };
     }
-    for (c, value) in input {
+    let add = |sums: &mut [__m512; VECTORS], (c, value): (usize, f32)| {
         let row = &block[c * width..(c + 1) * width];
         let broadcast = _mm512_set1_ps(value);
         for (v, sum) in sums.iter_mut().enumerate() {
-            // SAFETY: row is 16 * VECTORS floats (a checked slice).
-            *sum = _mm512_fmadd_ps(broadcast, unsafe { _mm512_loadu_ps(row.as_ptr().add(16 * v)) }, *sum);
+            // SAFETY: row is 16 * VECTORS floats (a checked slice); AVX-512F is enabled
+            // for this function.
+            *sum = unsafe { _mm512_fmadd_ps(broadcast, _mm512_loadu_ps(row.as_ptr().add(16 * v)), *sum) };
+        }
+    };
+    let mut input = input;
+    // Unrolled by hand so that each set stays in its registers.
+    'inputs: loop {
+        for set in &mut sums {
+            let Some(item) = input.next() else { break 'inputs };
+            add(set, item);
         }
     }
-    for (v, sum) in sums.iter().enumerate() {
+    for v in 0..VECTORS {
+        let total = _mm512_add_ps(_mm512_add_ps(sums[0][v], sums[1][v]), _mm512_add_ps(sums[2][v], sums[3][v]));
         // SAFETY: as the loads above.
-        unsafe { _mm512_storeu_ps(acc.as_mut_ptr().add(16 * v), *sum) };
+        unsafe { _mm512_storeu_ps(acc.as_mut_ptr().add(16 * v), total) };
     }
 }
 
@@ -100,25 +113,30 @@ mod tests {
         StemLayer { in_channels, out_channels, weights, bias: vec![0.0; out_channels], output: String::new() }
     }
 
-    /// The vector path against the portable one, in f64 where exactness matters: the
-    /// two differ only by rounding (fused multiply-adds), bounded by the terms' sizes.
+    /// Both paths against the sum in f64: they differ from it only by rounding (fused
+    /// or not, in another order), bounded by the number and sizes of the terms.
     #[test]
     fn every_width_the_vector_path_takes_agrees_with_the_portable_loop() {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {
             for out in [16, 32, 48, 64] {
                 let l = layer(38, out);
-                let input: Vec<(usize, f32)> = [(0, 1.0), (5, 1.0), (17, -0.25), (37, 0.731)].into_iter().collect();
-                for tap in [0, 4, 8] {
+                // Lengths that leave each of the four sets of sums last, and none.
+                let inputs: Vec<Vec<(usize, f32)>> = [0usize, 1, 4, 11, 38]
+                    .iter()
+                    .map(|&n| (0..n).map(|i| ((i * 5) % 38, ((i * 37 % 19) as f32 - 9.0) / 7.0)).collect())
+                    .collect();
+                for (tap, input) in [0, 4, 8].into_iter().flat_map(|tap| inputs.iter().map(move |input| (tap, input))) {
                     let start: Vec<f32> = (0..out).map(|o| o as f32 * 0.01).collect();
                     let (mut portable, mut vector) = (start.clone(), start.clone());
                     l.accumulate(Path::Portable, tap, input.iter().copied(), &mut portable);
                     l.accumulate(Path::Avx512, tap, input.iter().copied(), &mut vector);
                     for o in 0..out {
                         let exact: f64 = start[o] as f64 + input.iter().map(|&(c, v)| v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).sum::<f64>();
-                        let bound = 4.0 * f32::EPSILON as f64 * (start[o].abs() as f64 + input.iter().map(|&(c, v)| (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).abs()).sum::<f64>());
-                        assert!((vector[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, output {o}: vector {} exact {exact}", vector[o]);
-                        assert!((portable[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, output {o}: portable {} exact {exact}", portable[o]);
+                        let bound = (input.len() as f64 + 2.0) * f32::EPSILON as f64 * (start[o].abs() as f64 + input.iter().map(|&(c, v)| (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).abs()).sum::<f64>());
+                        let n = input.len();
+                        assert!((vector[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: vector {} exact {exact}", vector[o]);
+                        assert!((portable[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: portable {} exact {exact}", portable[o]);
                     }
                 }
             }
