@@ -128,17 +128,6 @@ impl SparseStem {
         let plane = self.rows * self.columns;
         let last = self.layers.len() - 1;
         self.gather(columns);
-        if fresh {
-            for (o, p) in out.chunks_mut(plane).enumerate() {
-                p.fill(self.background[last][o]);
-            }
-        } else {
-            for &cell in &self.previous[last] {
-                for (o, &b) in self.background[last].iter().enumerate() {
-                    out[o * plane + cell as usize] = b;
-                }
-            }
-        }
         if last == 1 {
             let c = self.layers[0].out_channels;
             for &cell in &self.previous[0] {
@@ -155,11 +144,22 @@ impl SparseStem {
                     self.hidden[cell as usize * width..(cell as usize + 1) * width].copy_from_slice(&self.scratch[i * width..(i + 1) * width]);
                 }
             } else {
-                for (i, &cell) in active.iter().enumerate() {
-                    for o in 0..width {
-                        out[o * plane + cell as usize] = self.scratch[i * width + o];
+                // Plane by plane, in parallel: the cells the last frame computed back to
+                // the background, then this frame's (each cell's outputs are strided
+                // across the planes; one thread over them all took 4-12 ms a frame).
+                let (background, previous, scratch) = (&self.background[last], &self.previous[last], &self.scratch);
+                out.par_chunks_mut(plane).enumerate().for_each(|(o, p)| {
+                    if fresh {
+                        p.fill(background[o]);
+                    } else {
+                        for &cell in previous {
+                            p[cell as usize] = background[o];
+                        }
                     }
-                }
+                    for (i, &cell) in active.iter().enumerate() {
+                        p[cell as usize] = scratch[i * width + o];
+                    }
+                });
             }
         }
         for (previous, active) in self.previous.iter_mut().zip(&self.activity.active) {
