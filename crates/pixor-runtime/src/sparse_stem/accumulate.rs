@@ -97,8 +97,9 @@ unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Ite
             add(set, item);
         }
     }
-    for v in 0..VECTORS {
-        let total = _mm512_add_ps(_mm512_add_ps(sums[0][v], sums[1][v]), _mm512_add_ps(sums[2][v], sums[3][v]));
+    let [a, b, c, d] = &sums;
+    for (v, (((&a, &b), &c), &d)) in a.iter().zip(b).zip(c).zip(d).enumerate() {
+        let total = _mm512_add_ps(_mm512_add_ps(a, b), _mm512_add_ps(c, d));
         // SAFETY: as the loads above.
         unsafe { _mm512_storeu_ps(acc.as_mut_ptr().add(16 * v), total) };
     }

@@ -51,6 +51,13 @@ pub struct SparseStem {
     scratch: Vec<f32>,
 }
 
+/// The grid's cells split into contiguous ranges, a few per thread, for the parallel
+/// writes: a range's cells are one slice of each plane (and of the hidden layer).
+fn cell_ranges(cells: usize) -> Vec<std::ops::Range<usize>> {
+    let pieces = (rayon::current_num_threads() * 4).clamp(1, cells.max(1));
+    (0..pieces).map(|p| p * cells / pieces..(p + 1) * cells / pieces).collect()
+}
+
 fn relu_in_place(v: &mut [f32]) {
     for x in v {
         *x = x.max(0.0);
@@ -128,36 +135,60 @@ impl SparseStem {
         let plane = self.rows * self.columns;
         let last = self.layers.len() - 1;
         self.gather(columns);
-        if last == 1 {
-            let c = self.layers[0].out_channels;
-            for &cell in &self.previous[0] {
-                self.hidden[cell as usize * c..(cell as usize + 1) * c].copy_from_slice(&self.background[0]);
-            }
-        }
         let occupied: Vec<u32> = self.occupied.iter().map(|o| o.0).collect();
         self.activity.compute(&occupied);
+        let ranges = cell_ranges(plane);
         for k in 0..=last {
             self.compute_layer(k);
             let (active, width) = (&self.activity.active[k], self.layers[k].out_channels);
+            let (background, previous, scratch) = (&self.background[k], &self.previous[k], &self.scratch);
+            // Range by range of cells, in parallel: the cells the last frame computed back
+            // to the background, then this frame's. (One thread over them took 4-12 ms a
+            // frame; a task per plane read every line of `scratch` once per plane.)
             if k < last {
-                for (i, &cell) in active.iter().enumerate() {
-                    self.hidden[cell as usize * width..(cell as usize + 1) * width].copy_from_slice(&self.scratch[i * width..(i + 1) * width]);
+                let mut pieces: Vec<&mut [f32]> = Vec::with_capacity(ranges.len());
+                let mut rest = &mut self.hidden[..];
+                for range in &ranges {
+                    let (piece, tail) = std::mem::take(&mut rest).split_at_mut(range.len() * width);
+                    pieces.push(piece);
+                    rest = tail;
                 }
+                pieces.into_par_iter().zip(&ranges).for_each(|(piece, range)| {
+                    let mut write = |at: usize, values: &[f32]| piece[at * width..(at + 1) * width].copy_from_slice(values);
+                    for &cell in previous.iter().filter(|&&c| range.contains(&(c as usize))) {
+                        write(cell as usize - range.start, background);
+                    }
+                    for (i, &cell) in active.iter().enumerate().filter(|&(_, &c)| range.contains(&(c as usize))) {
+                        write(cell as usize - range.start, &scratch[i * width..(i + 1) * width]);
+                    }
+                });
             } else {
-                // Plane by plane, in parallel: the cells the last frame computed back to
-                // the background, then this frame's (each cell's outputs are strided
-                // across the planes; one thread over them all took 4-12 ms a frame).
-                let (background, previous, scratch) = (&self.background[last], &self.previous[last], &self.scratch);
-                out.par_chunks_mut(plane).enumerate().for_each(|(o, p)| {
+                let mut pieces: Vec<Vec<&mut [f32]>> = ranges.iter().map(|_| Vec::with_capacity(width)).collect();
+                for plane_values in out.chunks_mut(plane) {
+                    let mut rest = plane_values;
+                    for (piece, range) in pieces.iter_mut().zip(&ranges) {
+                        let (part, tail) = std::mem::take(&mut rest).split_at_mut(range.len());
+                        piece.push(part);
+                        rest = tail;
+                    }
+                }
+                pieces.into_par_iter().zip(&ranges).for_each(|(mut planes, range)| {
+                    let mut write = |at: usize, values: &[f32]| {
+                        for (plane_values, &v) in planes.iter_mut().zip(values) {
+                            plane_values[at] = v;
+                        }
+                    };
                     if fresh {
-                        p.fill(background[o]);
+                        for at in 0..range.len() {
+                            write(at, background);
+                        }
                     } else {
-                        for &cell in previous {
-                            p[cell as usize] = background[o];
+                        for &cell in previous.iter().filter(|&&c| range.contains(&(c as usize))) {
+                            write(cell as usize - range.start, background);
                         }
                     }
-                    for (i, &cell) in active.iter().enumerate() {
-                        p[cell as usize] = scratch[i * width + o];
+                    for (i, &cell) in active.iter().enumerate().filter(|&(_, &c)| range.contains(&(c as usize))) {
+                        write(cell as usize - range.start, &scratch[i * width..(i + 1) * width]);
                     }
                 });
             }
