@@ -102,4 +102,5 @@ fn a_mistyped_kernel_override_is_refused_in_one_line_naming_the_variable() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.path().join("out/000001.json").exists(), "the documented values: detect wrote no output");
 }

@@ -33,8 +33,9 @@ const PREFETCH_TILES: usize = 2;
 
 /// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
 /// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s on tract and the
-/// 1×1s on sgemm, as on a CPU without AVX-512; see [`crate::environment`], whose check
-/// [`crate::Detector`] runs first, so that a value it does not take never gets here).
+/// 1×1s on sgemm, as on a CPU without AVX-512; see [`crate::environment`]). A value the
+/// variable does not take counts as unset here; every tract plan is built after
+/// [`crate::environment::check`] refused it.
 pub(crate) fn available() -> bool {
     cpu_has_avx512() && crate::environment::direct_conv_allowed().unwrap_or(true)
 }
@@ -169,15 +170,15 @@ impl DirectConv {
                     for block in 0..g.out_channels.div_ceil(CHANNELS) {
                         for x0 in (chunk..chunk_end).step_by(TILE) {
                             let width = TILE.min(chunk_end - x0);
+                            // Kernel and stride as constants: the tap loops unroll and the
+                            // load masks stay in registers. As run-time values the 1×1s ran
+                            // at half the speed (192→48 over 200×175 at 1 thread: 57 against
+                            // 108 GFLOP/s; the header's 3×3 99 against 132).
                             // SAFETY: AVX-512 checked above; the tile's reads stay inside
                             // `x` and `residual` (masked loads, lengths asserted above) and
                             // its writes are the pixels (y, x0..x0 + width) of the block's
                             // channels below `out_channels`, which no other piece writes
                             // (pieces partition output rows or pixels).
-                            // Kernel and stride as constants: the tap loops unroll and the
-                            // load masks stay in registers. As run-time values the 1×1s ran
-                            // at half the speed (192→48 over 200×175 at 1 thread: 57 against
-                            // 108 GFLOP/s; the header's 3×3 99 against 132).
                             unsafe {
                                 match (g.kernel, g.stride) {
                                     (1, 1) => self.tile::<1, 1>(x, residual, out_ptr.0, grids, block, y, x0, width),

@@ -12,7 +12,9 @@
 
 use std::ffi::OsString;
 
+/// `0` keeps the convolutions (and the sparse stem) off the runtime's AVX-512 kernels.
 pub const DIRECT_CONV: &str = "PIXOR_DIRECT_CONV";
+/// `sse4.1` or `none` caps the voxelizer's classification path.
 pub const VOXELIZE_SIMD: &str = "PIXOR_VOXELIZE_SIMD";
 
 /// A steering variable set to a value it does not take.

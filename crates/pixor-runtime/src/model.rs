@@ -123,6 +123,9 @@ pub(crate) fn tract_plan(
     start: Option<(&str, [usize; 4])>,
     units: &[crate::fused_conv::ConvUnit],
 ) -> Result<(Plan, usize), RuntimeError> {
+    // Every way of loading a plan (the Detector, `load*`, the profiler's) refuses a
+    // mistyped kernel override before the graph is built with the default kernels.
+    crate::environment::check()?;
     (|| -> TractResult<(Plan, usize)> {
         let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
         let shape = match start {

@@ -4,9 +4,10 @@
 //! taps at every cell within two of a point, some 20% of a KITTI sweep's grid). The
 //! portable loop compiles to the x86-64 baseline's four-lane SSE; where the CPU has
 //! AVX-512 (and `PIXOR_DIRECT_CONV` does not turn the runtime's AVX-512 kernels off)
-//! a cell's outputs stay in up to four 16-lane registers through a tap's inputs, with
-//! fused multiply-adds. The two round differently (fused or not), within the
-//! tolerances `pixor verify` checks the stem with.
+//! a cell's outputs stay in 16-lane registers through a tap's inputs (four sets of sums
+//! of up to four vectors each), with fused multiply-adds. The two round differently
+//! (fused or not, summed in another order), within the tolerances `pixor verify` checks
+//! the stem with.
 
 use super::pattern::StemLayer;
 
@@ -41,17 +42,22 @@ impl StemLayer {
         let block = &self.weights[tap * width..(tap + 1) * width];
         match path {
             Path::Portable => accumulate_portable(block, self.out_channels, input, acc),
-            // SAFETY: Path::Avx512 is chosen only where the CPU has AVX-512F
-            // (direct_conv::available) and for widths of 16, 32, 48 or 64.
             #[cfg(target_arch = "x86_64")]
-            Path::Avx512 => unsafe {
-                match self.out_channels {
-                    16 => accumulate_avx512::<1>(block, input, acc),
-                    32 => accumulate_avx512::<2>(block, input, acc),
-                    48 => accumulate_avx512::<3>(block, input, acc),
-                    _ => accumulate_avx512::<4>(block, input, acc),
+            Path::Avx512 => {
+                // Checked here, not trusted to whoever built the Path (std caches it:
+                // one load a call). Widths other than 16, 32, 48 and 64 are refused by
+                // the kernel's length assert, not unsafe.
+                assert!(std::arch::is_x86_feature_detected!("avx512f"), "the stem's AVX-512 path on a CPU without it");
+                // SAFETY: AVX-512F is present (asserted just above).
+                unsafe {
+                    match self.out_channels {
+                        16 => accumulate_avx512::<1>(block, input, acc),
+                        32 => accumulate_avx512::<2>(block, input, acc),
+                        48 => accumulate_avx512::<3>(block, input, acc),
+                        _ => accumulate_avx512::<4>(block, input, acc),
+                    }
                 }
-            },
+            }
         }
     }
 }
@@ -90,7 +96,8 @@ unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Ite
         }
     };
     let mut input = input;
-    // Unrolled by hand so that each set stays in its registers.
+    // Four steps a round, one per set; the compiler unrolls the inner loop, which keeps
+    // each set in its registers.
     'inputs: loop {
         for set in &mut sums {
             let Some(item) = input.next() else { break 'inputs };
@@ -119,7 +126,9 @@ mod tests {
     #[test]
     fn every_width_the_vector_path_takes_agrees_with_the_portable_loop() {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            eprintln!("skipped: this CPU has no AVX-512F (the portable path is checked end to end by the stem's tests)");
+        } else {
             for out in [16, 32, 48, 64] {
                 let l = layer(38, out);
                 // Lengths that leave each of the four sets of sums last, and none.
@@ -145,8 +154,12 @@ mod tests {
     }
 
     #[test]
-    fn widths_the_vector_path_cannot_take_stay_portable() {
+    fn the_vector_path_is_chosen_where_it_runs_and_the_widths_suit_it() {
         assert_eq!(Path::for_layers(&[layer(38, 24)]), Path::Portable);
         assert_eq!(Path::for_layers(&[layer(38, 32), layer(32, 80)]), Path::Portable);
+        #[cfg(target_arch = "x86_64")]
+        if crate::direct_conv::available() {
+            assert_eq!(Path::for_layers(&[layer(38, 32), layer(32, 32)]), Path::Avx512);
+        }
     }
 }

@@ -134,6 +134,9 @@ impl SparseStem {
     pub fn run(&mut self, columns: &VoxelColumns, out: &mut [f32], fresh: bool) {
         let plane = self.rows * self.columns;
         let last = self.layers.len() - 1;
+        // The writes below split `out` into planes and ranges: a wrong length would
+        // leave cells unwritten rather than fail.
+        assert_eq!(out.len(), self.layers[last].out_channels * plane, "sparse stem: output of {} floats for {:?}", out.len(), self.output_shape());
         self.gather(columns);
         let occupied: Vec<u32> = self.occupied.iter().map(|o| o.0).collect();
         self.activity.compute(&occupied);
@@ -173,16 +176,17 @@ impl SparseStem {
                     }
                 }
                 pieces.into_par_iter().zip(&ranges).for_each(|(mut planes, range)| {
+                    if fresh {
+                        for (plane_values, &b) in planes.iter_mut().zip(background) {
+                            plane_values.fill(b);
+                        }
+                    }
                     let mut write = |at: usize, values: &[f32]| {
                         for (plane_values, &v) in planes.iter_mut().zip(values) {
                             plane_values[at] = v;
                         }
                     };
-                    if fresh {
-                        for at in 0..range.len() {
-                            write(at, background);
-                        }
-                    } else {
+                    if !fresh {
                         for &cell in previous.iter().filter(|&&c| range.contains(&(c as usize))) {
                             write(cell as usize - range.start, background);
                         }
