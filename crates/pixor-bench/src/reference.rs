@@ -50,7 +50,7 @@ pub fn python(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
 
 /// Runs `bench_reference.py <what> <args>` and parses its JSON.
 pub fn run(python: &Path, what: &str, args: &[OsString]) -> anyhow::Result<Vec<ReferenceItem>> {
-    run_with(python, what, args, &NumpySetting::DEFAULT)
+    run_in(python, what, args, None)
 }
 
 /// How numpy is set up for a run: its default, or an environment variable set.
@@ -64,7 +64,8 @@ pub struct NumpySetting {
 }
 
 impl NumpySetting {
-    pub const DEFAULT: NumpySetting = NumpySetting { name: "numpy's default (huge pages)", variable: "NUMPY_MADVISE_HUGEPAGE", value: None };
+    /// numpy's default: it asks for huge pages (which the kernel may or may not grant).
+    pub const DEFAULT: NumpySetting = NumpySetting { name: "numpy's default (asks for huge pages)", variable: "NUMPY_MADVISE_HUGEPAGE", value: None };
     /// numpy asks the kernel for huge pages for large arrays by default; where the kernel
     /// must compact memory to find them a call can take 10× longer, and without them the
     /// 85 MB tensor's first touches were faster here too (measured 2026-12-14).
@@ -73,11 +74,17 @@ impl NumpySetting {
 
 /// As [`run`], numpy set up as `setting` says.
 pub fn run_with(python: &Path, what: &str, args: &[OsString], setting: &NumpySetting) -> anyhow::Result<Vec<ReferenceItem>> {
+    run_in(python, what, args, Some(setting))
+}
+
+/// The interpreter inherits this process's environment, but for `setting`'s variable.
+fn run_in(python: &Path, what: &str, args: &[OsString], setting: Option<&NumpySetting>) -> anyhow::Result<Vec<ReferenceItem>> {
     let script = pixor_testkit::workspace_root().join("tools/bench_reference.py");
     let mut command = Command::new(python);
-    match setting.value {
-        Some(value) => command.env(setting.variable, value),
-        None => command.env_remove(setting.variable),
+    match setting {
+        Some(NumpySetting { variable, value: Some(value), .. }) => command.env(variable, value),
+        Some(NumpySetting { variable, value: None, .. }) => command.env_remove(variable),
+        None => &mut command,
     };
     let out = command
         .arg(&script)

@@ -158,9 +158,12 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         medians.push(Summary::of_ms(&calls).context("no numpy timings")?.median_ms);
     }
     let fastest = (0..settings.len()).min_by(|&a, &b| medians[a].total_cmp(&medians[b])).unwrap_or(0);
-    // The other setting's statistics are checked too: both must have voxelized alike.
+    // Both settings answered for the same frames and voxelized them alike.
     for (setting, numpy) in settings.iter().zip(&numpy_by_setting) {
         for (frame, (t, reference)) in frames.iter().zip(times.iter().zip(numpy)) {
+            if reference.name != frame.name {
+                bail!("the numpy reference ({}) answered for frame {} where {} was expected", setting.name, reference.name, frame.name);
+            }
             check_stats(&frame.name, &t.stats, reference.stats.as_ref()).with_context(|| setting.name)?;
         }
     }
@@ -203,14 +206,6 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     );
     let (mut all_numpy, mut all_columns, mut all_dense, mut all_zero) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for ((frame, t), reference) in frames.iter().zip(&times).zip(&numpy) {
-        if reference.name != frame.name {
-            bail!(
-                "the numpy reference answered for frame {} where {} was expected",
-                reference.name,
-                frame.name
-            );
-        }
-        check_stats(&frame.name, &t.stats, reference.stats.as_ref())?;
         let n = Summary::of_ms(&reference.ms()).context("no numpy timings")?;
         let c = Summary::of_durations(&t.columns).context("no Rust timings")?;
         let d = Summary::of_durations(&t.rust).context("no Rust timings")?;
