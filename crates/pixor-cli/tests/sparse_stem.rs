@@ -34,12 +34,18 @@ fn cloud(seed: u64, n: usize) -> Vec<[f32; 4]> {
     points
 }
 
-fn detector(model: &Path, plain_graph: bool) -> Detector {
-    Detector::load(model, &DetectorOptions { plain_graph, score_threshold: Some(0.0), ..Default::default() }).unwrap()
+fn detector(model: &Path, plain_graph: bool, threads: usize) -> Detector {
+    Detector::load(model, &DetectorOptions { plain_graph, score_threshold: Some(0.0), threads, ..Default::default() }).unwrap()
 }
 
 pub fn check_sequence(model: &Path) {
-    let (mut sparse, mut plain) = (detector(model, false), detector(model, true));
+    check_sequence_on(model, 1);
+}
+
+/// As [`check_sequence`], the derived graph on `threads` threads (the stem's writes then
+/// split the grid into ranges of unequal length).
+pub fn check_sequence_on(model: &Path, threads: usize) {
+    let (mut sparse, mut plain) = (detector(model, false, threads), detector(model, true, 1));
     assert_eq!(sparse.sparse_stem_layers(), 2, "the golden model starts with two Conv-BN-ReLU units");
     assert_eq!(plain.sparse_stem_layers(), 0);
     assert!(sparse.fused_conv_units() > 0, "the golden model's bottleneck blocks have 1×1 units");
@@ -59,6 +65,12 @@ pub fn check_sequence(model: &Path) {
 #[test]
 fn the_sparse_stem_computes_what_the_whole_graph_computes() {
     check_sequence(&golden_model());
+}
+
+#[test]
+fn the_sparse_stem_computes_the_same_on_three_threads() {
+    // 128 × 128 cells in 12 ranges: none of them a whole number of rows.
+    check_sequence_on(&golden_model(), 3);
 }
 
 pub fn golden_model() -> std::path::PathBuf {
