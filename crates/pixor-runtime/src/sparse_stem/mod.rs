@@ -58,6 +58,32 @@ fn cell_ranges(cells: usize) -> Vec<std::ops::Range<usize>> {
     (0..pieces).map(|p| p * cells / pieces..(p + 1) * cells / pieces).collect()
 }
 
+/// One range of cells' share of a layer's writes.
+struct RangeCells<'a> {
+    range: &'a std::ops::Range<usize>,
+    /// The cells the last frame computed, which go back to `background`.
+    previous: &'a [u32],
+    /// This frame's cells; cell `active[i]`'s values are `scratch[i * width..][..width]`.
+    active: &'a [u32],
+    background: &'a [f32],
+    scratch: &'a [f32],
+    width: usize,
+}
+
+impl RangeCells<'_> {
+    /// Calls `write(cell - range.start, values)` for the previous cells in the range (the
+    /// background), then for this frame's (their values), so that this frame's win.
+    fn write(&self, mut write: impl FnMut(usize, &[f32])) {
+        let inside = |cell: u32| self.range.contains(&(cell as usize));
+        for &cell in self.previous.iter().filter(|&&c| inside(c)) {
+            write(cell as usize - self.range.start, self.background);
+        }
+        for (i, &cell) in self.active.iter().enumerate().filter(|&(_, &c)| inside(c)) {
+            write(cell as usize - self.range.start, &self.scratch[i * self.width..(i + 1) * self.width]);
+        }
+    }
+}
+
 fn relu_in_place(v: &mut [f32]) {
     for x in v {
         *x = x.max(0.0);
@@ -157,13 +183,8 @@ impl SparseStem {
                     rest = tail;
                 }
                 pieces.into_par_iter().zip(&ranges).for_each(|(piece, range)| {
-                    let mut write = |at: usize, values: &[f32]| piece[at * width..(at + 1) * width].copy_from_slice(values);
-                    for &cell in previous.iter().filter(|&&c| range.contains(&(c as usize))) {
-                        write(cell as usize - range.start, background);
-                    }
-                    for (i, &cell) in active.iter().enumerate().filter(|&(_, &c)| range.contains(&(c as usize))) {
-                        write(cell as usize - range.start, &scratch[i * width..(i + 1) * width]);
-                    }
+                    let cells = RangeCells { range, previous, active, background, scratch, width };
+                    cells.write(|at, values| piece[at * width..(at + 1) * width].copy_from_slice(values));
                 });
             } else {
                 let mut pieces: Vec<Vec<&mut [f32]>> = ranges.iter().map(|_| Vec::with_capacity(width)).collect();
@@ -176,24 +197,19 @@ impl SparseStem {
                     }
                 }
                 pieces.into_par_iter().zip(&ranges).for_each(|(mut planes, range)| {
+                    // A fresh buffer is all background already once filled: nothing to put back.
+                    let previous: &[u32] = if fresh { &[] } else { previous };
                     if fresh {
                         for (plane_values, &b) in planes.iter_mut().zip(background) {
                             plane_values.fill(b);
                         }
                     }
-                    let mut write = |at: usize, values: &[f32]| {
+                    let cells = RangeCells { range, previous, active, background, scratch, width };
+                    cells.write(|at, values| {
                         for (plane_values, &v) in planes.iter_mut().zip(values) {
                             plane_values[at] = v;
                         }
-                    };
-                    if !fresh {
-                        for &cell in previous.iter().filter(|&&c| range.contains(&(c as usize))) {
-                            write(cell as usize - range.start, background);
-                        }
-                    }
-                    for (i, &cell) in active.iter().enumerate().filter(|&(_, &c)| range.contains(&(c as usize))) {
-                        write(cell as usize - range.start, &scratch[i * width..(i + 1) * width]);
-                    }
+                    });
                 });
             }
         }
