@@ -30,6 +30,8 @@ const CHUNK_INPUT_BYTES: usize = 96 * 1024;
 /// How many tiles ahead a 1×1's input is prefetched (measured here: 96→24 over 400×350
 /// took 14 ms with it, 23–25 without; the other shapes unchanged within the noise).
 const PREFETCH_TILES: usize = 2;
+/// Input channels a 1×1 tile's loop takes per iteration.
+const CHANNEL_UNROLL: usize = 4;
 
 /// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
 /// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s on tract and the
@@ -251,46 +253,64 @@ impl DirectConv {
         let weights = self.packed.as_ptr().add(block * g.in_channels * taps * CHANNELS);
         let xp = x.as_ptr();
         let prefetch = block == 0 && k == 1;
-        for c in 0..g.in_channels {
-            for ky in 0..k {
-                let yi = (s * y) as isize + ky as isize - pad;
-                if yi < 0 || yi >= grids.in_rows as isize {
-                    continue;
-                }
-                let row = (c * in_plane + yi as usize * grids.in_columns) as isize;
-                if prefetch {
-                    // The input rows of the tile after next, on the first channel block's
-                    // pass (the others find them in cache): with up to 192 channel planes
-                    // read at once the hardware prefetchers lose track.
-                    for v in 0..VECTORS * s {
-                        let ahead = row + first_column[0][0] + (s * TILE * PREFETCH_TILES + v * LANES) as isize;
-                        _mm_prefetch::<_MM_HINT_T0>(xp.wrapping_offset(ahead) as *const i8);
+        // One input channel's taps into the accumulators.
+        macro_rules! channel {
+            ($c:expr) => {{
+                let c: usize = $c;
+                for ky in 0..k {
+                    let yi = (s * y) as isize + ky as isize - pad;
+                    if yi < 0 || yi >= grids.in_rows as isize {
+                        continue;
                     }
-                }
-                for kx in 0..k {
-                    let w = weights.add(((c * k + ky) * k + kx) * CHANNELS);
-                    let mut xv = [_mm512_setzero_ps(); VECTORS];
-                    for v in 0..VECTORS {
-                        // Masked-off lanes are never read, so the address may lie before
-                        // the row (the left border) or past it.
-                        let at = xp.wrapping_offset(row + first_column[v][kx]);
-                        let [lo_mask, hi_mask] = load_masks[v][kx];
-                        xv[v] = if s == 1 {
-                            _mm512_maskz_loadu_ps(lo_mask, at)
-                        } else {
-                            let lo = _mm512_maskz_loadu_ps(lo_mask, at);
-                            let hi = _mm512_maskz_loadu_ps(hi_mask, at.wrapping_add(LANES));
-                            _mm512_permutex2var_ps(lo, evens, hi)
-                        };
+                    let row = (c * in_plane + yi as usize * grids.in_columns) as isize;
+                    if prefetch {
+                        // The input rows of the tile after next, on the first channel block's
+                        // pass (the others find them in cache): with up to 192 channel planes
+                        // read at once the hardware prefetchers lose track.
+                        for v in 0..VECTORS * s {
+                            let ahead = row + first_column[0][0] + (s * TILE * PREFETCH_TILES + v * LANES) as isize;
+                            _mm_prefetch::<_MM_HINT_T0>(xp.wrapping_offset(ahead) as *const i8);
+                        }
                     }
-                    for (o, row_acc) in acc.iter_mut().enumerate() {
-                        let wb = _mm512_set1_ps(*w.add(o));
+                    for kx in 0..k {
+                        let w = weights.add(((c * k + ky) * k + kx) * CHANNELS);
+                        let mut xv = [_mm512_setzero_ps(); VECTORS];
                         for v in 0..VECTORS {
-                            row_acc[v] = _mm512_fmadd_ps(wb, xv[v], row_acc[v]);
+                            // Masked-off lanes are never read, so the address may lie before
+                            // the row (the left border) or past it.
+                            let at = xp.wrapping_offset(row + first_column[v][kx]);
+                            let [lo_mask, hi_mask] = load_masks[v][kx];
+                            xv[v] = if s == 1 {
+                                _mm512_maskz_loadu_ps(lo_mask, at)
+                            } else {
+                                let lo = _mm512_maskz_loadu_ps(lo_mask, at);
+                                let hi = _mm512_maskz_loadu_ps(hi_mask, at.wrapping_add(LANES));
+                                _mm512_permutex2var_ps(lo, evens, hi)
+                            };
+                        }
+                        for (o, row_acc) in acc.iter_mut().enumerate() {
+                            let wb = _mm512_set1_ps(*w.add(o));
+                            for v in 0..VECTORS {
+                                row_acc[v] = _mm512_fmadd_ps(wb, xv[v], row_acc[v]);
+                            }
                         }
                     }
                 }
+            }};
+        }
+        // A 1×1 tile does one channel's 24 multiply-adds per step: in groups of
+        // CHANNEL_UNROLL the loop's own instructions weigh less (192→48 over 200×175 in
+        // isolation: 81–106 against 125 GFLOP/s). A 3×3's nine taps already amortize it.
+        let whole = if k == 1 { g.in_channels - g.in_channels % CHANNEL_UNROLL } else { 0 };
+        let mut c0 = 0;
+        while c0 < whole {
+            for u in 0..CHANNEL_UNROLL {
+                channel!(c0 + u);
             }
+            c0 += CHANNEL_UNROLL;
+        }
+        for c in whole..g.in_channels {
+            channel!(c);
         }
         let zero = _mm512_setzero_ps();
         for (o, row_acc) in acc.iter().enumerate() {
@@ -301,7 +321,13 @@ impl DirectConv {
             for v in 0..VECTORS {
                 let at = channel * out_plane + y * grids.out_columns + x0 + v * LANES;
                 let mut value = row_acc[v];
+                // The same vector two tiles on: without it the stores and the residual's
+                // loads wait on memory (a 1×1 96→24 over 400×350 at 2 threads, 6.6 against
+                // 5.3 ms; 96→192 at stride 2, 23 against 17; the 3×3s within the noise).
+                let ahead = at + TILE * PREFETCH_TILES;
+                _mm_prefetch::<_MM_HINT_T0>(out.wrapping_add(ahead) as *const i8);
                 if let Some(r) = residual {
+                    _mm_prefetch::<_MM_HINT_T0>(r.as_ptr().wrapping_add(ahead) as *const i8);
                     value = _mm512_add_ps(value, _mm512_maskz_loadu_ps(out_masks[v], r.as_ptr().wrapping_add(at)));
                 }
                 if self.relu {
