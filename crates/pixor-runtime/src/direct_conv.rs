@@ -18,6 +18,8 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+mod subsample;
+
 /// Output channels per tile: one broadcast weight per channel and step.
 const CHANNELS: usize = 8;
 /// 16-float vectors per tile along the output row.
@@ -158,17 +160,29 @@ impl DirectConv {
             let per = rows.div_ceil(threads.max(1) * 4).max(1);
             (0..rows).step_by(per).map(|s| (s..rows.min(s + per), 0..grids.out_columns)).collect()
         };
-        let input_rows = g.in_channels * g.kernel * g.stride;
+        // A strided 1×1 reads one input pixel in two: each chunk's are copied out once
+        // (every channel block would otherwise pick them out again, two loads and a
+        // permute a vector) and the tiles run as a stride-1 1×1 over the copy.
+        let subsample = g.kernel == 1 && g.stride == 2;
+        let input_rows = if subsample { g.in_channels } else { g.in_channels * g.kernel * g.stride };
         let chunk_pixels = (CHUNK_INPUT_BYTES / (input_rows * 4) / TILE).max(1) * TILE;
         let out_ptr = SharedOut(out.as_mut_ptr());
         let work = |(rows_range, cols): (Range<usize>, Range<usize>)| {
             let out_ptr = &out_ptr;
+            let mut chunk_input = if subsample { vec![0.0f32; g.in_channels * chunk_pixels] } else { Vec::new() };
             for y in rows_range {
                 // Channel block outside the tiles of a chunk: the tiles write 8 output
                 // planes at a time (96 concurrent write streams defeated the
                 // prefetchers), and the chunk's input stays in L2 between blocks.
                 for chunk in (cols.start..cols.end).step_by(chunk_pixels) {
                     let chunk_end = cols.end.min(chunk + chunk_pixels);
+                    if subsample {
+                        // SAFETY: AVX-512 checked above; the reads are of row 2y of each
+                        // input plane, masked to its columns, and the writes the first
+                        // `chunk_end - chunk` floats of each channel's stretch.
+                        unsafe { subsample::even_pixels(x, grids, 2 * y, 2 * chunk, chunk_end - chunk, &mut chunk_input, chunk_pixels) };
+                    }
+                    let chunk_grids = Grids { in_rows: 1, in_columns: chunk_pixels, ..grids };
                     for block in 0..g.out_channels.div_ceil(CHANNELS) {
                         for x0 in (chunk..chunk_end).step_by(TILE) {
                             let width = TILE.min(chunk_end - x0);
@@ -177,16 +191,18 @@ impl DirectConv {
                             // at half the speed (192→48 over 200×175 at 1 thread: 57 against
                             // 108 GFLOP/s; the header's 3×3 99 against 132).
                             // SAFETY: AVX-512 checked above; the tile's reads stay inside
-                            // `x` and `residual` (masked loads, lengths asserted above) and
-                            // its writes are the pixels (y, x0..x0 + width) of the block's
-                            // channels below `out_channels`, which no other piece writes
-                            // (pieces partition output rows or pixels).
+                            // its input (`x`, or the chunk's copy) and `residual` (masked
+                            // loads, lengths asserted above) and its writes are the pixels
+                            // (y, x0..x0 + width) of the block's channels below
+                            // `out_channels`, which no other piece writes (pieces
+                            // partition output rows or pixels).
                             unsafe {
+                                let at = (y, x0);
                                 match (g.kernel, g.stride) {
-                                    (1, 1) => self.tile::<1, 1>(x, residual, out_ptr.0, grids, block, y, x0, width),
-                                    (1, 2) => self.tile::<1, 2>(x, residual, out_ptr.0, grids, block, y, x0, width),
-                                    (3, 1) => self.tile::<3, 1>(x, residual, out_ptr.0, grids, block, y, x0, width),
-                                    (3, 2) => self.tile::<3, 2>(x, residual, out_ptr.0, grids, block, y, x0, width),
+                                    (1, 1) => self.tile::<1, 1>(x, residual, out_ptr.0, grids, block, at, at, width),
+                                    (1, 2) => self.tile::<1, 1>(&chunk_input, residual, out_ptr.0, chunk_grids, block, at, (0, x0 - chunk), width),
+                                    (3, 1) => self.tile::<3, 1>(x, residual, out_ptr.0, grids, block, at, at, width),
+                                    (3, 2) => self.tile::<3, 2>(x, residual, out_ptr.0, grids, block, at, at, width),
                                     _ => unreachable!("DirectConv::new takes kernels 1 and 3, strides 1 and 2"),
                                 }
                             };
@@ -202,11 +218,13 @@ impl DirectConv {
         }
     }
 
-    /// One tile: channels `block*8..block*8+8`, output pixels `(y, x0..x0+width)`.
+    /// One tile: channels `block*8..block*8+8`, output pixels `(y, x0..x0+width)`, whose
+    /// input is taken as if they were the output pixels `(y_in, x0_in..)` of `grids`'
+    /// input (the same place, but for a subsampled chunk, see [`Self::run`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, y: usize, x0: usize, width: usize) {
+    unsafe fn tile<const K: usize, const S: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, (y, x0): (usize, usize), (y_in, x0_in): (usize, usize), width: usize) {
         use std::arch::x86_64::*;
         let g = self.geometry;
         debug_assert_eq!((g.kernel, g.stride), (K, S));
@@ -232,7 +250,7 @@ impl DirectConv {
             let out_first = (x0 + v * LANES) as isize;
             out_masks[v] = lane_mask(out_first, (x0 + width) as isize);
             for kx in 0..k {
-                let first = s as isize * out_first + kx as isize - pad;
+                let first = s as isize * (x0_in + v * LANES) as isize + kx as isize - pad;
                 first_column[v][kx] = first;
                 if s == 1 {
                     load_masks[v][kx] = [out_masks[v] & lane_mask(first, in_end), 0];
@@ -258,7 +276,7 @@ impl DirectConv {
             ($c:expr) => {{
                 let c: usize = $c;
                 for ky in 0..k {
-                    let yi = (s * y) as isize + ky as isize - pad;
+                    let yi = (s * y_in) as isize + ky as isize - pad;
                     if yi < 0 || yi >= grids.in_rows as isize {
                         continue;
                     }
@@ -340,7 +358,7 @@ impl DirectConv {
 
     #[cfg(not(target_arch = "x86_64"))]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: usize, _: usize, _: usize) {
+    unsafe fn tile<const K: usize, const S: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: (usize, usize), _: (usize, usize), _: usize) {
         unreachable!("cpu_has_avx512() is false off x86_64")
     }
 }

@@ -122,6 +122,21 @@ fn one_by_one_matches_the_definition_with_residual_and_threads() {
 }
 
 #[test]
+fn one_by_one_input_channels_not_a_multiple_of_the_unroll_are_all_summed() {
+    for in_channels in [1, 3, 7, 9, 13] {
+        check(Case { in_channels, out_channels: 8, kernel: 1, stride: 1, rows: 3, columns: 50 }, true, true, 2);
+    }
+}
+
+#[test]
+fn stride_two_one_by_one_over_several_chunks_of_its_subsampled_input() {
+    // 400 channels make a chunk one tile (48 pixels): 102 output columns are three
+    // chunks, the last of 6, and the odd rows and columns of the input are never read.
+    check(Case { in_channels: 400, out_channels: 9, kernel: 1, stride: 2, rows: 5, columns: 203 }, true, false, 2);
+    check(Case { in_channels: 400, out_channels: 8, kernel: 1, stride: 2, rows: 4, columns: 96 }, false, true, 1);
+}
+
+#[test]
 fn three_by_three_with_residual_without_relu_on_several_threads() {
     check(Case { in_channels: 10, out_channels: 8, kernel: 3, stride: 1, rows: 11, columns: 60 }, true, false, 2);
     check(Case { in_channels: 1, out_channels: 32, kernel: 3, stride: 1, rows: 9, columns: 33 }, false, false, 3);
