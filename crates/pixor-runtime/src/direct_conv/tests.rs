@@ -129,11 +129,14 @@ fn one_by_one_input_channels_not_a_multiple_of_the_unroll_are_all_summed() {
 }
 
 #[test]
-fn stride_two_one_by_one_over_several_chunks_of_its_subsampled_input() {
+fn stride_two_over_several_chunks() {
     // 400 channels make a chunk one tile (48 pixels): 102 output columns are three
-    // chunks, the last of 6, and the odd rows and columns of the input are never read.
-    check(Case { in_channels: 400, out_channels: 9, kernel: 1, stride: 2, rows: 5, columns: 203 }, true, false, 2);
-    check(Case { in_channels: 400, out_channels: 8, kernel: 1, stride: 2, rows: 4, columns: 96 }, false, true, 1);
+    // chunks, the last of 6. A 1×1 reads the even pixels of each chunk out once; a 3×3
+    // reads its input in place, the padding column left of the first chunk.
+    for kernel in [1, 3] {
+        check(Case { in_channels: 400, out_channels: 9, kernel, stride: 2, rows: 5, columns: 203 }, true, false, 2);
+        check(Case { in_channels: 400, out_channels: 8, kernel, stride: 2, rows: 4, columns: 96 }, false, true, 1);
+    }
 }
 
 #[test]
