@@ -196,13 +196,24 @@ impl DirectConv {
                             // (y, x0..x0 + width) of the block's channels below
                             // `out_channels`, which no other piece writes (pieces
                             // partition output rows or pixels).
+                            // A row's last tile takes as many vectors as it has pixels for
+                            // (the header's 175 columns end in a tile of 31: 2 vectors, not 3).
                             unsafe {
                                 let at = (y, x0);
+                                let (input, input_grids, input_at) = if subsample { (&chunk_input[..], chunk_grids, (0, x0 - chunk)) } else { (x, grids, at) };
+                                macro_rules! tile {
+                                    ($k:literal, $s:literal) => {
+                                        match width.div_ceil(LANES) {
+                                            1 => self.tile::<$k, $s, 1>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
+                                            2 => self.tile::<$k, $s, 2>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
+                                            _ => self.tile::<$k, $s, VECTORS>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
+                                        }
+                                    };
+                                }
                                 match (g.kernel, g.stride) {
-                                    (1, 1) => self.tile::<1, 1>(x, residual, out_ptr.0, grids, block, at, at, width),
-                                    (1, 2) => self.tile::<1, 1>(&chunk_input, residual, out_ptr.0, chunk_grids, block, at, (0, x0 - chunk), width),
-                                    (3, 1) => self.tile::<3, 1>(x, residual, out_ptr.0, grids, block, at, at, width),
-                                    (3, 2) => self.tile::<3, 2>(x, residual, out_ptr.0, grids, block, at, at, width),
+                                    (1, 1) | (1, 2) => tile!(1, 1),
+                                    (3, 1) => tile!(3, 1),
+                                    (3, 2) => tile!(3, 2),
                                     _ => unreachable!("DirectConv::new takes kernels 1 and 3, strides 1 and 2"),
                                 }
                             };
@@ -224,10 +235,11 @@ impl DirectConv {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, (y, x0): (usize, usize), (y_in, x0_in): (usize, usize), width: usize) {
+    unsafe fn tile<const K: usize, const S: usize, const V: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, (y, x0): (usize, usize), (y_in, x0_in): (usize, usize), width: usize) {
         use std::arch::x86_64::*;
         let g = self.geometry;
-        debug_assert_eq!((g.kernel, g.stride), (K, S));
+        // A strided 1×1 runs as a stride-1 one over its chunk's copy.
+        debug_assert!(g.kernel == K && (g.stride == S || (K, S) == (1, 1)), "tile::<{K}, {S}> for {g:?}");
         let (k, s) = (K, S);
         let pad = (k / 2) as isize;
         let in_plane = grids.in_rows * grids.in_columns;
@@ -243,10 +255,10 @@ impl DirectConv {
         // Per vector v and tap kx: the first input column read and the masks of the (one
         // or, at stride 2, two) loads: lanes outside the row are the zero padding.
         let in_end = grids.in_columns as isize;
-        let mut first_column = [[0isize; 3]; VECTORS];
-        let mut load_masks = [[[0u16; 2]; 3]; VECTORS];
-        let mut out_masks = [0u16; VECTORS];
-        for v in 0..VECTORS {
+        let mut first_column = [[0isize; 3]; V];
+        let mut load_masks = [[[0u16; 2]; 3]; V];
+        let mut out_masks = [0u16; V];
+        for v in 0..V {
             let out_first = (x0 + v * LANES) as isize;
             out_masks[v] = lane_mask(out_first, (x0 + width) as isize);
             for kx in 0..k {
@@ -261,7 +273,7 @@ impl DirectConv {
         }
         let evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
         let bias = self.bias.as_ptr().add(block * CHANNELS);
-        let mut acc = [[_mm512_setzero_ps(); VECTORS]; CHANNELS];
+        let mut acc = [[_mm512_setzero_ps(); V]; CHANNELS];
         for (o, row) in acc.iter_mut().enumerate() {
             let b = _mm512_set1_ps(*bias.add(o));
             for a in row.iter_mut() {
@@ -285,15 +297,15 @@ impl DirectConv {
                         // The input rows of the tile after next, on the first channel block's
                         // pass (the others find them in cache): with up to 192 channel planes
                         // read at once the hardware prefetchers lose track.
-                        for v in 0..VECTORS * s {
-                            let ahead = row + first_column[0][0] + (s * TILE * PREFETCH_TILES + v * LANES) as isize;
+                        for v in 0..V * s {
+                            let ahead = row + first_column[0][0] + (s * V * LANES * PREFETCH_TILES + v * LANES) as isize;
                             _mm_prefetch::<_MM_HINT_T0>(xp.wrapping_offset(ahead) as *const i8);
                         }
                     }
                     for kx in 0..k {
                         let w = weights.add(((c * k + ky) * k + kx) * CHANNELS);
-                        let mut xv = [_mm512_setzero_ps(); VECTORS];
-                        for v in 0..VECTORS {
+                        let mut xv = [_mm512_setzero_ps(); V];
+                        for v in 0..V {
                             // Masked-off lanes are never read, so the address may lie before
                             // the row (the left border) or past it.
                             let at = xp.wrapping_offset(row + first_column[v][kx]);
@@ -308,7 +320,7 @@ impl DirectConv {
                         }
                         for (o, row_acc) in acc.iter_mut().enumerate() {
                             let wb = _mm512_set1_ps(*w.add(o));
-                            for v in 0..VECTORS {
+                            for v in 0..V {
                                 row_acc[v] = _mm512_fmadd_ps(wb, xv[v], row_acc[v]);
                             }
                         }
@@ -336,13 +348,13 @@ impl DirectConv {
             if channel >= g.out_channels {
                 break;
             }
-            for v in 0..VECTORS {
+            for v in 0..V {
                 let at = channel * out_plane + y * grids.out_columns + x0 + v * LANES;
                 let mut value = row_acc[v];
                 // The same vector two tiles on: without it the stores and the residual's
                 // loads wait on memory (a 1×1 96→24 over 400×350 at 2 threads, 6.6 against
                 // 5.3 ms; 96→192 at stride 2, 23 against 17; the 3×3s within the noise).
-                let ahead = at + TILE * PREFETCH_TILES;
+                let ahead = at + V * LANES * PREFETCH_TILES;
                 _mm_prefetch::<_MM_HINT_T0>(out.wrapping_add(ahead) as *const i8);
                 if let Some(r) = residual {
                     _mm_prefetch::<_MM_HINT_T0>(r.as_ptr().wrapping_add(ahead) as *const i8);
@@ -358,7 +370,7 @@ impl DirectConv {
 
     #[cfg(not(target_arch = "x86_64"))]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: (usize, usize), _: (usize, usize), _: usize) {
+    unsafe fn tile<const K: usize, const S: usize, const V: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: (usize, usize), _: (usize, usize), _: usize) {
         unreachable!("cpu_has_avx512() is false off x86_64")
     }
 }
