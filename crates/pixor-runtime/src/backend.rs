@@ -53,8 +53,8 @@ impl Runner {
             Backend::Tract => {
                 let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
-                let units = if plain_graph { Vec::new() } else { crate::fused_conv::find(model.0) };
-                let (plan, fused_conv_units) = crate::model::tract_plan(model.0, config, path, start, &units)?;
+                let replaced = if plain_graph { crate::model::Replacements::default() } else { crate::model::Replacements::find(model.0) };
+                let (plan, fused_conv_units) = crate::model::tract_plan(model.0, config, path, start, &replaced)?;
                 let network = Network::new(plan, threads);
                 let stem = match stem {
                     Some(mut stem) => {

@@ -137,8 +137,9 @@ impl Detector {
         self.network.sparse_stem_layers()
     }
 
-    /// How many of the graph's `Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]` units run
-    /// as the runtime's fused nodes inside tract's plan (tract only, `plain_graph` off).
+    /// How many of the graph's `Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]` units and
+    /// 3×3 stride-2 `ConvTranspose`s run as the runtime's own nodes inside tract's plan
+    /// (tract only, `plain_graph` off).
     pub fn fused_conv_units(&self) -> usize {
         self.network.fused_conv_units()
     }

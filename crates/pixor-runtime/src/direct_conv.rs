@@ -5,9 +5,12 @@
 //! inner dimensions of 24 to 864); onnxruntime's blocked direct kernels reach ~100. This
 //! kernel keeps 8 output channels × 48 pixels of one output row in 24 AVX-512
 //! accumulators and streams the input rows once per tile: each step is 3 vector loads
-//! (masked at the image border, which stands in for the zero padding; at stride 2, two
-//! loads and a permute keeping the even lanes), 8 broadcasts and 24 fused multiply-adds.
-//! Bias, residual and ReLU are applied before the single store. Output channels are
+//! (masked at the image border, which stands in for the zero padding; for a 3×3 at
+//! stride 2, two loads and a permute keeping the even lanes), 8 broadcasts and 24 fused
+//! multiply-adds; a row's last tile takes only the vectors its pixels need. A 1×1 at
+//! stride 2 first copies each chunk's even input pixels out ([`subsample`]) and runs the
+//! stride-1 tiles over the copy. Bias, residual and ReLU are applied before the single
+//! store, and the output (and residual) two tiles on is prefetched. Output channels are
 //! taken 8 at a time, the last block padded with zero weights and never stored.
 //!
 //! [`DirectConv::new`] packs the weights once; [`DirectConv::run`] splits output rows

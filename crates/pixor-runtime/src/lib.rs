@@ -26,7 +26,9 @@ pub mod environment;
 pub mod model;
 pub mod network;
 mod direct_conv;
+mod direct_deconv;
 mod fused_conv;
+mod fused_deconv;
 mod onnx_graph;
 mod output_map;
 #[cfg(feature = "ort")]

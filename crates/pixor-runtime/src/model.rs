@@ -79,13 +79,13 @@ pub fn load(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
 pub fn load_with_fused_convs(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     let bytes = read_bytes(path)?;
     let (config, proto) = check_bytes(&bytes, path)?;
-    let (plan, _) = tract_plan(&proto, &config, path, None, &crate::fused_conv::find(&proto))?;
+    let (plan, _) = tract_plan(&proto, &config, path, None, &Replacements::find(&proto))?;
     Ok((config, plan))
 }
 
 pub fn load_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     let (config, proto) = check_bytes(bytes, path)?;
-    let (plan, _) = tract_plan(&proto, &config, path, None, &[])?;
+    let (plan, _) = tract_plan(&proto, &config, path, None, &Replacements::default())?;
     Ok((config, plan))
 }
 
@@ -113,15 +113,29 @@ pub fn check_bytes(bytes: &[u8], path: &Path) -> Result<(DetectorConfig, pb::Mod
     Ok((config, proto))
 }
 
+/// The parts of a graph the runtime's own nodes compute inside tract's plan.
+#[derive(Debug, Default)]
+pub(crate) struct Replacements {
+    pub convs: Vec<crate::fused_conv::ConvUnit>,
+    pub deconvs: Vec<crate::fused_deconv::DeconvUnit>,
+}
+
+impl Replacements {
+    /// Every convolution unit and transposed convolution of `proto` the runtime's kernels take.
+    pub(crate) fn find(proto: &pb::ModelProto) -> Self {
+        Replacements { convs: crate::fused_conv::find(proto), deconvs: crate::fused_deconv::find(proto) }
+    }
+}
+
 /// tract's plan of the graph, starting at the tensor `start` (with its shape) instead of
-/// the graph input when given (the nodes before it are then left out), with the
-/// convolution `units` it holds replaced by the runtime's own nodes; also how many were.
+/// the graph input when given (the nodes before it are then left out), with the parts
+/// `replaced` lists replaced by the runtime's own nodes; also how many were.
 pub(crate) fn tract_plan(
     proto: &pb::ModelProto,
     config: &DetectorConfig,
     path: &Path,
     start: Option<(&str, [usize; 4])>,
-    units: &[crate::fused_conv::ConvUnit],
+    replaced: &Replacements,
 ) -> Result<(Plan, usize), RuntimeError> {
     // Every way of loading a plan (the Detector, `load*`, the profiler's) refuses a
     // mistyped kernel override before the graph is built with the default kernels.
@@ -137,7 +151,7 @@ pub(crate) fn tract_plan(
         };
         model.set_input_fact(0, f32::fact(shape).into())?;
         let mut model = model.into_typed()?;
-        let spliced = crate::fused_conv::splice(&mut model, units)?;
+        let spliced = crate::fused_conv::splice(&mut model, &replaced.convs)? + crate::fused_deconv::splice(&mut model, &replaced.deconvs)?;
         Ok((model.into_optimized()?.into_runnable()?, spliced))
     })()
     .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))

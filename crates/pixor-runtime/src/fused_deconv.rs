@@ -1,0 +1,191 @@
+//! The FPN's upsampling (`ConvTranspose` 3×3, stride 2, padding 1) run by the runtime's own kernel.
+//!
+//! tract lowers a transposed convolution to a matrix product into a column buffer and a
+//! single-threaded scatter (`DeconvSum`); [`crate::direct_deconv`] computes each output
+//! pixel from the taps its parity takes, in parallel. At load time [`find`] reads those
+//! nodes in the exported graph and [`splice`] replaces them in tract's typed model, as
+//! [`crate::fused_conv`] does for the convolution units; the ONNX file is untouched and
+//! `pixor verify` checks the result against onnxruntime running the whole graph.
+
+use std::sync::Arc;
+
+use tract_linalg::multithread::{current_tract_executor, Executor};
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+use tract_onnx::tract_core::internal::*;
+
+use crate::direct_conv;
+use crate::direct_deconv::DirectDeconv;
+use crate::onnx_graph::{attr, float_tensor, ints};
+
+/// One `ConvTranspose` of the graph the kernel takes.
+#[derive(Debug, Clone)]
+pub(crate) struct DeconvUnit {
+    pub input: String,
+    pub output: String,
+    pub op: FusedDeconv,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct FusedDeconv {
+    name: String,
+    kernel: Arc<DirectDeconv>,
+}
+
+/// Every 3×3 stride-2 `ConvTranspose` with padding 1 (and output padding 0 or 1), one
+/// group, no dilation and constant weights; none where [`direct_conv::available`] says
+/// the AVX-512 kernels do not run.
+pub(crate) fn find(proto: &pb::ModelProto) -> Vec<DeconvUnit> {
+    let Some(graph) = proto.graph.as_ref() else { return Vec::new() };
+    if !direct_conv::available() {
+        return Vec::new();
+    }
+    graph.node.iter().filter_map(|node| unit(graph, node)).collect()
+}
+
+fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
+    let all = |name: &str, v: i64| ints(node, name).is_none_or(|x| x.iter().all(|&d| d == v));
+    let plain = node.op_type == "ConvTranspose"
+        && ints(node, "kernel_shape").as_deref() == Some(&[3, 3][..])
+        && ints(node, "pads").as_deref() == Some(&[1, 1, 1, 1][..])
+        && ints(node, "strides").as_deref() == Some(&[2, 2][..])
+        && all("dilations", 1)
+        && attr(node, "group").is_none_or(|g| g.i == 1)
+        && attr(node, "output_shape").is_none()
+        && attr(node, "auto_pad").is_none_or(|a| a.s.is_empty() || a.s == b"NOTSET");
+    if !plain {
+        return None;
+    }
+    let output_padding = match ints(node, "output_padding").as_deref() {
+        None => [0, 0],
+        Some(&[rows, columns]) if (0..=1).contains(&rows) && (0..=1).contains(&columns) => [rows as usize, columns as usize],
+        Some(_) => return None,
+    };
+    let (dims, weights) = float_tensor(graph, node.input.get(1)?)?;
+    let [in_channels, out_channels, 3, 3] = dims[..] else { return None };
+    let (in_channels, out_channels) = (usize::try_from(in_channels).ok()?, usize::try_from(out_channels).ok()?);
+    let bias = match node.input.get(2).filter(|b| !b.is_empty()) {
+        Some(name) => float_tensor(graph, name).filter(|(d, _)| d[..] == [out_channels as i64])?.1,
+        None => vec![0.0; out_channels],
+    };
+    let kernel = DirectDeconv::new(in_channels, out_channels, &weights, &bias, output_padding)?;
+    let op = FusedDeconv { name: node.name.clone(), kernel: Arc::new(kernel) };
+    Some(DeconvUnit { input: node.input.first()?.clone(), output: node.output.first()?.clone(), op })
+}
+
+/// Replaces each unit whose tensors the typed model holds with one [`FusedDeconv`] node;
+/// returns how many it replaced.
+pub(crate) fn splice(model: &mut TypedModel, units: &[DeconvUnit]) -> TractResult<usize> {
+    let mut replaced = 0;
+    for unit in units {
+        if splice_one(model, unit).with_context(|| format!("replacing the transposed convolution {}", unit.op.name))? {
+            replaced += 1;
+        }
+    }
+    Ok(replaced)
+}
+
+fn splice_one(model: &mut TypedModel, unit: &DeconvUnit) -> TractResult<bool> {
+    let (Some(input), Some(output)) = (model.find_outlet_label(&unit.input), model.find_outlet_label(&unit.output)) else { return Ok(false) };
+    let mut patch = TypedModelPatch::default();
+    let tapped = patch.tap_model(model, input)?;
+    let wired = patch.wire_node(format!("{}.fused", unit.op.name), unit.op.clone(), &[tapped])?;
+    let (ours, theirs) = (patch.outlet_fact(wired[0])?, model.outlet_fact(output)?);
+    if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
+        // Not the node the pattern took it for: tract keeps computing it as exported.
+        return Ok(false);
+    }
+    patch.shunt_outside(model, output, wired[0])?;
+    patch.apply(model)?;
+    Ok(true)
+}
+
+impl Op for FusedDeconv {
+    fn name(&self) -> StaticName {
+        "FusedDeconv".into()
+    }
+
+    fn info(&self) -> TractResult<Vec<String>> {
+        let k = &self.kernel;
+        Ok(vec![format!("{}→{} 3×3 stride 2 transposed, AVX-512 direct", k.in_channels(), k.out_channels())])
+    }
+
+    op_as_typed_op!();
+}
+
+impl TypedOp for FusedDeconv {
+    as_op!();
+
+    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+        let shape = inputs[0].shape.as_concrete().with_context(|| format!("{}: the input shape is not concrete", self.name))?;
+        let channels = self.kernel.in_channels();
+        ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == channels, "{}: input {shape:?}, expected [1, {channels}, H, W]", self.name);
+        let (rows, columns) = self.kernel.output_grid((shape[2], shape[3]));
+        Ok(tvec!(f32::fact([1, self.kernel.out_channels(), rows, columns])))
+    }
+}
+
+impl EvalOp for FusedDeconv {
+    op_out_of_plan!();
+
+    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let x_view = inputs[0].try_as_plain_ram()?;
+        let x = x_view.as_slice::<f32>()?;
+        let input = (inputs[0].shape()[2], inputs[0].shape()[3]);
+        let (rows, columns) = self.kernel.output_grid(input);
+        ensure!(x.len() == self.kernel.in_channels() * input.0 * input.1, "{}: input of {} floats for {input:?}", self.name, x.len());
+        // SAFETY: every element is written before the tensor is read: the kernel's tiles
+        // cover every output pixel of every channel.
+        let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, self.kernel.out_channels(), rows, columns])? };
+        let mut y_view = out.try_as_plain_ram_mut()?;
+        let y = y_view.as_slice_mut::<f32>()?;
+        let executor = current_tract_executor();
+        let threads = match &executor {
+            Executor::SingleThread => 1,
+            Executor::MultiThread(pool) => pool.current_num_threads(),
+            Executor::RayonGlobal => rayon::current_num_threads(),
+        };
+        match executor {
+            Executor::MultiThread(pool) => pool.install(|| self.kernel.run(input, x, y, threads)),
+            _ => self.kernel.run(input, x, y, threads),
+        }
+        Ok(tvec!(out.into_tvalue()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn golden() -> pb::ModelProto {
+        let bytes = std::fs::read(pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")).unwrap();
+        tract_onnx::onnx().proto_model_for_read(&mut &*bytes).unwrap()
+    }
+
+    #[test]
+    fn the_golden_models_two_upsamplings_are_taken() {
+        if !direct_conv::available() {
+            return;
+        }
+        let units = find(&golden());
+        let names: Vec<&str> = units.iter().map(|u| u.op.name.as_str()).collect();
+        assert_eq!(names, ["backbone.deconv1", "backbone.deconv2"]);
+    }
+
+    #[test]
+    fn other_transposed_convolutions_are_left_to_tract() {
+        let proto = golden();
+        let graph = proto.graph.as_ref().unwrap();
+        let deconv = graph.node.iter().find(|n| n.op_type == "ConvTranspose").unwrap();
+        assert!(unit(graph, deconv).is_some(), "the unchanged node is taken");
+        let with = |name: &str, ints: Vec<i64>| {
+            let mut node = deconv.clone();
+            node.attribute.retain(|a| a.name != name);
+            node.attribute.push(pb::AttributeProto { name: name.into(), ints, r#type: pb::attribute_proto::AttributeType::Ints as i32, ..Default::default() });
+            node
+        };
+        for (name, value) in [("strides", vec![1, 1]), ("pads", vec![0, 0, 0, 0]), ("output_padding", vec![2, 0]), ("dilations", vec![2, 2]), ("output_shape", vec![10, 10])] {
+            assert!(unit(graph, &with(name, value.clone())).is_none(), "{name} {value:?} is taken");
+        }
+    }
+}
