@@ -32,15 +32,17 @@ const TILE: usize = VECTORS * LANES;
 /// Bytes of input a chunk of output pixels reads, computed for every channel block before
 /// moving on: it stays in L1/L2 between blocks.
 const CHUNK_INPUT_BYTES: usize = 96 * 1024;
-/// How many tiles ahead a 1×1's input is prefetched (measured here: 96→24 over 400×350
-/// took 14 ms with it, 23–25 without; the other shapes unchanged within the noise).
+/// How many tiles ahead a 1×1's input (measured here: 96→24 over 400×350 took 14 ms with
+/// it, 23–25 without; the other shapes unchanged within the noise), and every tile's
+/// output and residual, are prefetched.
 const PREFETCH_TILES: usize = 2;
 /// Input channels a 1×1 tile's loop takes per iteration.
 const CHANNEL_UNROLL: usize = 4;
 
 /// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
-/// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s on tract and the
-/// 1×1s on sgemm, as on a CPU without AVX-512; see [`crate::environment`]). A value the
+/// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s and the
+/// transposed convolutions on tract and the 1×1s on sgemm, as on a CPU without AVX-512;
+/// see [`crate::environment`]). A value the
 /// variable does not take counts as unset here; every tract plan is built after
 /// [`crate::environment::check`] refused it.
 pub(crate) fn available() -> bool {

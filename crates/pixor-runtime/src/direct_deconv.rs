@@ -6,11 +6,12 @@
 //! threads here, onnxruntime 17 and 6.5. At stride 2 with padding 1 an output pixel
 //! takes one, two or four of the nine taps, by the parity of its row and column: an
 //! even row (column) takes tap row (column) 1 of the input row (column) half its index,
-//! an odd one taps 0 and 2 of the next and of the same. So this kernel keeps, for 8
+//! an odd one taps 0 and 2 of the next and of the same. So this kernel keeps, for 4
 //! output channels and one output row, the even and the odd output columns of 48 input
-//! columns in 24 accumulators: each step is two vector loads of an input row (at
-//! columns `j` and `j + 1`, masked at the border), 12 broadcasts and 36 fused
-//! multiply-adds, and the even and odd halves are interleaved when stored.
+//! columns in 24 accumulators: each step (an input channel and tap row) is six vector
+//! loads (each of the three vectors at columns `j` and `j + 1`, masked at the border),
+//! 12 broadcasts and 36 fused multiply-adds, and the even and odd halves are
+//! interleaved when stored.
 //!
 //! [`DirectDeconv::new`] packs the weights once; [`DirectDeconv::run`] splits output rows
 //! among the caller's threads. Only on CPUs where [`crate::direct_conv`] runs.
@@ -91,12 +92,14 @@ impl DirectDeconv {
     }
 
     /// Computes the whole output of an input of `in_channels × rows × columns` on
-    /// `threads` threads of the current rayon pool. Panics if a slice's length disagrees
-    /// or the CPU lacks AVX-512 (callers check [`crate::direct_conv::available`]).
+    /// `threads` threads of the current rayon pool. Panics if a slice's length disagrees,
+    /// the input is empty, or the CPU lacks AVX-512 (callers check
+    /// [`crate::direct_conv::available`]).
     pub fn run(&self, input: (usize, usize), x: &[f32], out: &mut [f32], threads: usize) {
         let (out_rows, out_columns) = self.output_grid(input);
         assert!(x.len() == self.in_channels * input.0 * input.1, "direct deconv: input of {} floats for {} channels over {input:?}", x.len(), self.in_channels);
         assert!(out.len() == self.out_channels * out_rows * out_columns, "direct deconv: output of {} floats for {} channels over {:?}", out.len(), self.out_channels, (out_rows, out_columns));
+        assert!(input.0 > 0 && input.1 > 0, "direct deconv: an empty input {input:?}");
         assert!(crate::direct_conv::cpu_has_avx512(), "direct deconv needs AVX-512");
         let per = out_rows.div_ceil(threads.max(1) * 4).max(1);
         let pieces: Vec<Range<usize>> = (0..out_rows).step_by(per).map(|s| s..out_rows.min(s + per)).collect();
@@ -195,7 +198,9 @@ impl DirectDeconv {
             }
             for v in 0..VECTORS {
                 let first = 2 * (j0 + v * LANES);
-                let at = out.add(channel * out_plane + y * grids.out_columns + first);
+                // Past the row (and, for the last channel, the buffer) where the masks
+                // below are empty: hence wrapping, never dereferenced there.
+                let at = out.wrapping_add(channel * out_plane + y * grids.out_columns + first);
                 let first = first as isize;
                 _mm512_mask_storeu_ps(at, lanes(out_columns - first), _mm512_permutex2var_ps(even[o][v], low, odd[o][v]));
                 _mm512_mask_storeu_ps(at.wrapping_add(LANES), lanes(out_columns - first - LANES as isize), _mm512_permutex2var_ps(even[o][v], high, odd[o][v]));

@@ -1,7 +1,8 @@
 //! The environment variables that steer the runtime's kernel choice, read and checked in one place.
 //!
 //! Both exist so that a machine can run, and measure, what other CPUs run:
-//! `PIXOR_DIRECT_CONV=0` keeps the convolutions off the AVX-512 direct kernels, and
+//! `PIXOR_DIRECT_CONV=0` keeps the convolutions and transposed convolutions off the
+//! AVX-512 direct kernels, and
 //! `PIXOR_VOXELIZE_SIMD` caps the voxelizer's classification at `sse4.1` or `none` (the
 //! portable path). A value neither takes is an error ([`Detector`] and [`Voxelizer`]
 //! refuse to start), not ignored: a typo would otherwise run, and be measured as, the
@@ -12,7 +13,8 @@
 
 use std::ffi::OsString;
 
-/// `0` keeps the convolutions (and the sparse stem) off the runtime's AVX-512 kernels.
+/// `0` keeps the convolutions, the transposed ones and the sparse stem off the runtime's
+/// AVX-512 kernels.
 pub const DIRECT_CONV: &str = "PIXOR_DIRECT_CONV";
 /// `sse4.1` or `none` caps the voxelizer's classification path.
 pub const VOXELIZE_SIMD: &str = "PIXOR_VOXELIZE_SIMD";

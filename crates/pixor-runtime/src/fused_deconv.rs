@@ -157,19 +157,31 @@ impl EvalOp for FusedDeconv {
 mod tests {
     use super::*;
 
+    fn golden_path() -> std::path::PathBuf {
+        pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")
+    }
+
     fn golden() -> pb::ModelProto {
-        let bytes = std::fs::read(pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")).unwrap();
+        let bytes = std::fs::read(golden_path()).unwrap();
         tract_onnx::onnx().proto_model_for_read(&mut &*bytes).unwrap()
     }
 
     #[test]
-    fn the_golden_models_two_upsamplings_are_taken() {
+    fn the_golden_models_two_upsamplings_are_taken_and_spliced() {
         if !direct_conv::available() {
             return;
         }
-        let units = find(&golden());
+        let proto = golden();
+        let units = find(&proto);
         let names: Vec<&str> = units.iter().map(|u| u.op.name.as_str()).collect();
         assert_eq!(names, ["backbone.deconv1", "backbone.deconv2"]);
+        // Both replaced in tract's model (a splice that silently fell back to tract,
+        // say after tract renamed its outlets, would leave the numerical tests passing).
+        let path = golden_path();
+        let config = crate::model::read_config(&proto, &path).unwrap();
+        let replaced = crate::model::Replacements { convs: Vec::new(), deconvs: units };
+        let (_, spliced) = crate::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
+        assert_eq!(spliced, 2);
     }
 
     #[test]
@@ -187,5 +199,15 @@ mod tests {
         for (name, value) in [("strides", vec![1, 1]), ("pads", vec![0, 0, 0, 0]), ("output_padding", vec![2, 0]), ("dilations", vec![2, 2]), ("output_shape", vec![10, 10])] {
             assert!(unit(graph, &with(name, value.clone())).is_none(), "{name} {value:?} is taken");
         }
+        let mut grouped = deconv.clone();
+        grouped.attribute.retain(|a| a.name != "group");
+        grouped.attribute.push(pb::AttributeProto { name: "group".into(), i: 2, r#type: pb::attribute_proto::AttributeType::Int as i32, ..Default::default() });
+        assert!(unit(graph, &grouped).is_none(), "group 2 is taken");
+        let mut same = deconv.clone();
+        same.attribute.push(pb::AttributeProto { name: "auto_pad".into(), s: b"SAME_UPPER".to_vec(), r#type: pb::attribute_proto::AttributeType::String as i32, ..Default::default() });
+        assert!(unit(graph, &same).is_none(), "auto_pad SAME_UPPER is taken");
+        let mut computed_weights = deconv.clone();
+        computed_weights.input[1] = "not_an_initializer".into();
+        assert!(unit(graph, &computed_weights).is_none(), "weights that are not an initializer are taken");
     }
 }

@@ -7,7 +7,7 @@
 //! ([`decode`]) and keeps the best by exact oriented-box NMS (`pixor_geometry`). On the
 //! tract path the first convolutions run sparse ([`sparse_stem`]), reading the
 //! voxelizer's occupied columns instead of a dense input tensor, and the other
-//! convolution units on the runtime's own kernels
+//! convolution units and the FPN's transposed convolutions on the runtime's own kernels
 //! (AVX-512 direct convolutions where the CPU has them), all derived from the graph at
 //! load time: the ONNX file stays the standard network.
 //!

@@ -74,8 +74,8 @@ pub fn load(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     load_bytes(&bytes, path)
 }
 
-/// As [`load`], with the graph's convolution units replaced by the runtime's own fused
-/// convolution nodes, as a [`crate::Detector`] runs them (the sparse stem left out).
+/// As [`load`], with the graph's convolution units and transposed convolutions replaced
+/// by the runtime's own nodes, as a [`crate::Detector`] runs them (the sparse stem left out).
 pub fn load_with_fused_convs(path: &Path) -> Result<(DetectorConfig, Plan), RuntimeError> {
     let bytes = read_bytes(path)?;
     let (config, proto) = check_bytes(&bytes, path)?;

@@ -6,6 +6,9 @@ use super::*;
 /// the absolute terms.
 const RELATIVE_TOLERANCE: f32 = 1e-5;
 
+/// Floats past the output that the kernel must not write: more than a tile's reach.
+const GUARD: usize = 256;
+
 fn pseudo_random(n: usize, seed: u64) -> Vec<f32> {
     let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
     (0..n)
@@ -58,10 +61,13 @@ fn check(in_channels: usize, out_channels: usize, input: (usize, usize), padding
     let deconv = DirectDeconv::new(in_channels, out_channels, &w, &b, padding).expect("a 3×3 stride-2 deconvolution");
     let (expected, grid) = reference(in_channels, out_channels, input, padding, &x, &w, &b);
     assert_eq!(deconv.output_grid(input), grid, "output grid of {input:?} with padding {padding:?}");
-    // NaN where nothing was written: a missed element fails the comparison.
-    let mut out = vec![f32::NAN; expected.len()];
+    // NaN where nothing was written: a missed element fails the comparison; the guard
+    // past the output must stay untouched.
+    let mut buffer = vec![f32::NAN; expected.len() + GUARD];
+    let (out, guard) = buffer.split_at_mut(expected.len());
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| deconv.run(input, &x, &mut out, threads));
+    pool.install(|| deconv.run(input, &x, out, threads));
+    assert!(guard.iter().all(|g| g.is_nan()), "{in_channels}→{out_channels} over {input:?}: wrote past the output");
     for (k, (&got, &(want, scale))) in out.iter().zip(&expected).enumerate() {
         let plane = grid.0 * grid.1;
         let (o, oy, ox) = (k / plane, k % plane / grid.1, k % grid.1);

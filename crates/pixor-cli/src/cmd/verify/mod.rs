@@ -191,7 +191,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
     let ours = match (pipelines.tract.sparse_stem_layers(), pipelines.tract.fused_conv_units()) {
         (0, 0) => "tract (the graph as exported)".to_string(),
-        (stem, fused) => format!("tract (first {stem} convolution(s) sparse, {fused} convolution unit(s) by the runtime's kernels)"),
+        (stem, fused) => format!("tract (first {stem} convolution(s) sparse, {fused} convolution unit(s) and transposed convolution(s) by the runtime's kernels)"),
     };
     let ok = frames.iter().all(|f| f.failed_stages.is_empty());
     let report = VerifyReport {
