@@ -227,11 +227,7 @@ impl DirectConv {
                 }
             }
         };
-        if threads <= 1 {
-            pieces.into_iter().for_each(work);
-        } else {
-            pieces.into_par_iter().for_each(work);
-        }
+        for_each_piece(pieces, threads, work);
     }
 
     /// One tile: channels `block*8..block*8+8`, output pixels `(y, x0..x0+width)`, whose
@@ -250,13 +246,6 @@ impl DirectConv {
         let in_plane = grids.in_rows * grids.in_columns;
         let out_plane = grids.out_rows * grids.out_columns;
         let taps = k * k;
-        // Lanes `first..first+16` that lie in `0..end`.
-        let lane_mask = |first: isize, end: isize| -> u16 {
-            let lo = (-first).clamp(0, LANES as isize) as u32;
-            let hi = (end - first).clamp(0, LANES as isize) as u32;
-            let below = |n: u32| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
-            below(hi) & !below(lo)
-        };
         // Per vector v and tap kx: the first input column read and the masks of the (one
         // or, at stride 2, two) loads: lanes outside the row are the zero padding.
         let in_end = grids.in_columns as isize;
@@ -265,14 +254,14 @@ impl DirectConv {
         let mut out_masks = [0u16; V];
         for v in 0..V {
             let out_first = (x0 + v * LANES) as isize;
-            out_masks[v] = lane_mask(out_first, (x0 + width) as isize);
+            out_masks[v] = lanes_within(out_first, (x0 + width) as isize);
             for kx in 0..k {
                 let first = s as isize * (x0_in + v * LANES) as isize + kx as isize - pad;
                 first_column[v][kx] = first;
                 if s == 1 {
-                    load_masks[v][kx] = [out_masks[v] & lane_mask(first, in_end), 0];
+                    load_masks[v][kx] = [out_masks[v] & lanes_within(first, in_end), 0];
                 } else {
-                    load_masks[v][kx] = [lane_mask(first, in_end), lane_mask(first + LANES as isize, in_end)];
+                    load_masks[v][kx] = [lanes_within(first, in_end), lanes_within(first + LANES as isize, in_end)];
                 }
             }
         }
@@ -380,6 +369,23 @@ impl DirectConv {
     }
 }
 
+/// The lanes `first..first + 16` of a vector that lie in `0..end`, as a load or store mask.
+pub(crate) fn lanes_within(first: isize, end: isize) -> u16 {
+    let lo = (-first).clamp(0, LANES as isize) as u32;
+    let hi = (end - first).clamp(0, LANES as isize) as u32;
+    let below = |n: u32| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
+    below(hi) & !below(lo)
+}
+
+/// Runs `work` on each piece: on the current rayon pool's threads, or in turn for one.
+pub(crate) fn for_each_piece<T: Send>(pieces: Vec<T>, threads: usize, work: impl Fn(T) + Sync + Send) {
+    if threads <= 1 {
+        pieces.into_iter().for_each(work);
+    } else {
+        pieces.into_par_iter().for_each(work);
+    }
+}
+
 /// The output pointer shared by the pieces, which write disjoint pixels.
 struct SharedOut(*mut f32);
 // SAFETY: the pieces of one `run` write disjoint elements (see `run`), and `run` holds
@@ -387,4 +393,4 @@ struct SharedOut(*mut f32);
 unsafe impl Sync for SharedOut {}
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

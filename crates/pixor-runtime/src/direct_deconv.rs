@@ -18,7 +18,7 @@
 
 use std::ops::Range;
 
-use rayon::prelude::*;
+use crate::direct_conv::{for_each_piece, lanes_within};
 
 /// Output channels per tile.
 const CHANNELS: usize = 4;
@@ -119,11 +119,7 @@ impl DirectDeconv {
                 }
             }
         };
-        if threads <= 1 {
-            pieces.into_iter().for_each(work);
-        } else {
-            pieces.into_par_iter().for_each(work);
-        }
+        for_each_piece(pieces, threads, work);
     }
 
     /// Output row `y`, channels `block * CHANNELS..`, output columns `2 j0..2 j0 + 2 TILE_INPUT`.
@@ -144,11 +140,7 @@ impl DirectDeconv {
         }
         let in_plane = grids.in_rows * grids.in_columns;
         let out_plane = grids.out_rows * grids.out_columns;
-        // Lanes `0..n` of a vector, `n` clamped to 0..=16.
-        let lanes = |n: isize| -> u16 {
-            let n = n.clamp(0, LANES as isize) as u32;
-            if n >= 16 { u16::MAX } else { (1u16 << n) - 1 }
-        };
+        let lanes = |n: isize| lanes_within(0, n);
         let columns = grids.in_columns as isize;
         let mut here = [0u16; VECTORS];
         let mut next = [0u16; VECTORS];

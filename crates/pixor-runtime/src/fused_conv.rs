@@ -168,12 +168,18 @@ fn splice_one(model: &mut TypedModel, unit: &ConvUnit) -> TractResult<bool> {
         inputs.push(patch.tap_model(model, r)?);
     }
     let wired = patch.wire_node(format!("{}.fused", unit.op.name), unit.op.clone(), &inputs)?;
-    let (ours, theirs) = (patch.outlet_fact(wired[0])?, model.outlet_fact(output)?);
+    shunt_if_same(model, patch, wired[0], output)
+}
+
+/// Applies `patch`, its node's outlet `wired` in place of the model's `output`, if the two
+/// are tensors of one type and shape; false, the model untouched, if not (not the part
+/// the pattern took it for: tract keeps computing it as exported).
+pub(crate) fn shunt_if_same(model: &mut TypedModel, mut patch: TypedModelPatch, wired: OutletId, output: OutletId) -> TractResult<bool> {
+    let (ours, theirs) = (patch.outlet_fact(wired)?, model.outlet_fact(output)?);
     if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
-        // Not the unit the pattern took it for: tract keeps computing it as exported.
         return Ok(false);
     }
-    patch.shunt_outside(model, output, wired[0])?;
+    patch.shunt_outside(model, output, wired)?;
     patch.apply(model)?;
     Ok(true)
 }

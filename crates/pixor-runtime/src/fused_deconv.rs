@@ -90,14 +90,7 @@ fn splice_one(model: &mut TypedModel, unit: &DeconvUnit) -> TractResult<bool> {
     let mut patch = TypedModelPatch::default();
     let tapped = patch.tap_model(model, input)?;
     let wired = patch.wire_node(format!("{}.fused", unit.op.name), unit.op.clone(), &[tapped])?;
-    let (ours, theirs) = (patch.outlet_fact(wired[0])?, model.outlet_fact(output)?);
-    if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
-        // Not the node the pattern took it for: tract keeps computing it as exported.
-        return Ok(false);
-    }
-    patch.shunt_outside(model, output, wired[0])?;
-    patch.apply(model)?;
-    Ok(true)
+    crate::fused_conv::shunt_if_same(model, patch, wired[0], output)
 }
 
 impl Op for FusedDeconv {

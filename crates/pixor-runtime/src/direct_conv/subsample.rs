@@ -1,6 +1,6 @@
 //! One input row's even pixels copied out, channel by channel: the input of a stride-2 1×1.
 
-use super::{Grids, LANES};
+use super::{lanes_within, Grids, LANES};
 
 /// For each input channel `c`, `out[c * stretch + j] = x[c][row][first + 2 j]` for
 /// `j < count`, the pixels of `row` at and after column `first` one in two. The columns
@@ -18,11 +18,7 @@ pub(super) unsafe fn even_pixels(x: &[f32], grids: Grids, row: usize, first: usi
     assert!(row < grids.in_rows && count <= stretch && out.len() >= channels * stretch, "subsample: row {row} of {grids:?}, {count} pixels into stretches of {stretch}");
     assert!(count == 0 || first + 2 * (count - 1) < grids.in_columns, "subsample: pixels {first}.. two apart past a row of {}", grids.in_columns);
     let evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-    // Lanes `0..n` of a vector, `n` clamped to 0..=16.
-    let lanes = |n: isize| -> u16 {
-        let n = n.clamp(0, LANES as isize) as u32;
-        if n >= 16 { u16::MAX } else { (1u16 << n) - 1 }
-    };
+    let lanes = |n: isize| lanes_within(0, n);
     let row_end = grids.in_columns as isize;
     for c in 0..channels {
         let src = x.as_ptr().add(c * in_plane + row * grids.in_columns);

@@ -6,7 +6,8 @@ use super::*;
 /// the absolute terms.
 const RELATIVE_TOLERANCE: f32 = 1e-5;
 
-fn pseudo_random(n: usize, seed: u64) -> Vec<f32> {
+/// `n` floats in −0.5..0.5 from a fixed generator (no dependency needed).
+pub(crate) fn pseudo_random(n: usize, seed: u64) -> Vec<f32> {
     let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
     (0..n)
         .map(|_| {

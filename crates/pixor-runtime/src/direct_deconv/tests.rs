@@ -1,6 +1,7 @@
 //! The AVX-512 transposed convolution against a scatter loop over ONNX's definition.
 
 use super::*;
+use crate::direct_conv::tests::pseudo_random;
 
 /// Summation order differs from the loop's: the error bound is relative to the sum of
 /// the absolute terms.
@@ -9,15 +10,6 @@ const RELATIVE_TOLERANCE: f32 = 1e-5;
 /// Floats past the output that the kernel must not write: more than a tile's reach.
 const GUARD: usize = 256;
 
-fn pseudo_random(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    (0..n)
-        .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-        })
-        .collect()
-}
 
 /// ConvTranspose, kernel 3, stride 2, pads 1, as ONNX defines it: every input pixel
 /// `(iy, ix)` adds `W[i][o][ky][kx] x` to output `(2 iy - 1 + ky, 2 ix - 1 + kx)` where
