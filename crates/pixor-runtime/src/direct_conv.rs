@@ -101,11 +101,11 @@ impl PartialEq for DirectConv {
 
 /// Input and output grids of one run, and where a tile's pixels are.
 #[derive(Debug, Clone, Copy)]
-struct Grids {
-    in_rows: usize,
-    in_columns: usize,
-    out_rows: usize,
-    out_columns: usize,
+pub(crate) struct Grids {
+    pub in_rows: usize,
+    pub in_columns: usize,
+    pub out_rows: usize,
+    pub out_columns: usize,
 }
 
 impl DirectConv {

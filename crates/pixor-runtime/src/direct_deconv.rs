@@ -18,7 +18,7 @@
 
 use std::ops::Range;
 
-use crate::direct_conv::{for_each_piece, lanes_within};
+use crate::direct_conv::{for_each_piece, lanes_within, Grids};
 
 /// Output channels per tile.
 const CHANNELS: usize = 4;
@@ -204,14 +204,6 @@ impl DirectDeconv {
     unsafe fn tile(&self, _: &[f32], _: *mut f32, _: Grids, _: usize, _: usize, _: usize) {
         unreachable!("cpu_has_avx512() is false off x86_64")
     }
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Grids {
-    in_rows: usize,
-    in_columns: usize,
-    out_rows: usize,
-    out_columns: usize,
 }
 
 /// The output pointer shared by the pieces, which write disjoint rows.
