@@ -94,8 +94,7 @@ pub(crate) struct DirectConv {
 /// Bit for bit, so that NaN weights compare equal to themselves (tract compares ops).
 impl PartialEq for DirectConv {
     fn eq(&self, other: &Self) -> bool {
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        self.geometry == other.geometry && self.relu == other.relu && bits(&self.packed) == bits(&other.packed) && bits(&self.bias) == bits(&other.bias)
+        self.geometry == other.geometry && self.relu == other.relu && same_bits(&self.packed, &other.packed) && same_bits(&self.bias, &other.bias)
     }
 }
 
@@ -161,9 +160,7 @@ impl DirectConv {
             let chunk = columns.div_ceil(threads.max(1) * 4).div_ceil(TILE).max(1) * TILE;
             (0..columns).step_by(chunk).map(|s| (0..1, s..columns.min(s + chunk))).collect::<Vec<_>>()
         } else {
-            let rows = grids.out_rows;
-            let per = rows.div_ceil(threads.max(1) * 4).max(1);
-            (0..rows).step_by(per).map(|s| (s..rows.min(s + per), 0..grids.out_columns)).collect()
+            row_pieces(grids.out_rows, threads).into_iter().map(|rows| (rows, 0..grids.out_columns)).collect()
         };
         // A strided 1×1 reads one input pixel in two: each chunk's are copied out once
         // (every channel block would otherwise pick them out again, two loads and a
@@ -375,6 +372,17 @@ pub(crate) fn lanes_within(first: isize, end: isize) -> u16 {
     let hi = (end - first).clamp(0, LANES as isize) as u32;
     let below = |n: u32| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
     below(hi) & !below(lo)
+}
+
+/// Whether two float slices hold the same bits (NaN weights equal to themselves).
+pub(crate) fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// Output rows split into about four pieces a thread, for the pool to balance.
+pub(crate) fn row_pieces(rows: usize, threads: usize) -> Vec<Range<usize>> {
+    let per = rows.div_ceil(threads.max(1) * 4).max(1);
+    (0..rows).step_by(per).map(|s| s..rows.min(s + per)).collect()
 }
 
 /// Runs `work` on each piece: on the current rayon pool's threads, or in turn for one.

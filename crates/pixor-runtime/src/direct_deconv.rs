@@ -18,7 +18,7 @@
 
 use std::ops::Range;
 
-use crate::direct_conv::{for_each_piece, lanes_within, Grids};
+use crate::direct_conv::{for_each_piece, lanes_within, row_pieces, same_bits, Grids};
 
 /// Output channels per tile.
 const CHANNELS: usize = 4;
@@ -41,10 +41,9 @@ pub(crate) struct DirectDeconv {
 /// Bit for bit, so that NaN weights compare equal to themselves (tract compares ops).
 impl PartialEq for DirectDeconv {
     fn eq(&self, other: &Self) -> bool {
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         (self.in_channels, self.out_channels, self.output_padding) == (other.in_channels, other.out_channels, other.output_padding)
-            && bits(&self.packed) == bits(&other.packed)
-            && bits(&self.bias) == bits(&other.bias)
+            && same_bits(&self.packed, &other.packed)
+            && same_bits(&self.bias, &other.bias)
     }
 }
 
@@ -101,8 +100,7 @@ impl DirectDeconv {
         assert!(out.len() == self.out_channels * out_rows * out_columns, "direct deconv: output of {} floats for {} channels over {:?}", out.len(), self.out_channels, (out_rows, out_columns));
         assert!(input.0 > 0 && input.1 > 0, "direct deconv: an empty input {input:?}");
         assert!(crate::direct_conv::cpu_has_avx512(), "direct deconv needs AVX-512");
-        let per = out_rows.div_ceil(threads.max(1) * 4).max(1);
-        let pieces: Vec<Range<usize>> = (0..out_rows).step_by(per).map(|s| s..out_rows.min(s + per)).collect();
+        let pieces = row_pieces(out_rows, threads);
         let out_ptr = SharedOut(out.as_mut_ptr());
         let grids = Grids { in_rows: input.0, in_columns: input.1, out_rows, out_columns };
         let work = |rows: Range<usize>| {

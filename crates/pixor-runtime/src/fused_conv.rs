@@ -59,10 +59,9 @@ enum Kernel {
 
 impl PartialEq for FusedConv {
     fn eq(&self, other: &Self) -> bool {
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let same_kernel = match (&self.kernel, &other.kernel) {
             (Kernel::Direct(a), Kernel::Direct(b)) => a == b,
-            (Kernel::Sgemm { weights: wa, bias: ba }, Kernel::Sgemm { weights: wb, bias: bb }) => bits(wa) == bits(wb) && bits(ba) == bits(bb),
+            (Kernel::Sgemm { weights: wa, bias: ba }, Kernel::Sgemm { weights: wb, bias: bb }) => direct_conv::same_bits(wa, wb) && direct_conv::same_bits(ba, bb),
             _ => false,
         };
         (self.name == other.name && self.geometry == other.geometry)
