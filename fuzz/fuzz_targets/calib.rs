@@ -17,7 +17,9 @@ const POINTS: [[f64; 3]; 5] = [
 ];
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let path = Path::new("fuzz/calib.txt");
     let result = Calib::parse(text, path);
     trace("Calib::parse", &result);

@@ -8,7 +8,9 @@ use pixor_fuzz::{assert_one_line_naming, trace};
 use pixor_kitti::parse_image_sizes;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let path = Path::new("fuzz/image_2_sizes.csv");
     let result = parse_image_sizes(text, path);
     trace("parse_image_sizes", &result);

@@ -16,12 +16,19 @@ fuzz_target!(|data: &[u8]| {
         assert_one_line_naming(e, &file);
     }
     let Ok(text) = std::str::from_utf8(data) else {
-        assert!(from_file.is_err(), "read_labels accepted a file that is not UTF-8");
+        assert!(
+            from_file.is_err(),
+            "read_labels accepted a file that is not UTF-8"
+        );
         return;
     };
     let path = Path::new("fuzz/label.txt");
     let mut parsed = Vec::new();
-    for (index, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+    for (index, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
         match Label::parse_line(line, path, index + 1) {
             Ok(label) => {
                 let again = Label::parse_line(&label.to_line(), path, 1)

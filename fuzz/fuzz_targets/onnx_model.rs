@@ -12,16 +12,25 @@ use pixor_fuzz::{assert_names, trace};
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz/model.onnx");
     let checked = pixor_runtime::model::check_bytes(data, path);
-    trace("check_bytes", &checked.as_ref().map(|(config, _)| &config.profile));
+    trace(
+        "check_bytes",
+        &checked.as_ref().map(|(config, _)| &config.profile),
+    );
     if let Err(e) = &checked {
         assert_names(&e.to_string(), path);
     }
     let Ok(model) = onnx_read::decode(data, path) else {
-        assert!(checked.is_err(), "the runtime accepted bytes the builder cannot decode");
+        assert!(
+            checked.is_err(),
+            "the runtime accepted bytes the builder cannot decode"
+        );
         return;
     };
     let read = onnx_read::from_model_proto(&model, path);
-    trace("onnx_read", &read.as_ref().map(|(graph, _)| graph.nodes.len()));
+    trace(
+        "onnx_read",
+        &read.as_ref().map(|(graph, _)| graph.nodes.len()),
+    );
     if let Ok((graph, config)) = read {
         let summary = inspect::summarize(&graph, &config);
         let _ = summary.to_text(true);

@@ -14,7 +14,8 @@ use pixor_kitti::Calib;
 fn calib() -> &'static Calib {
     static CALIB: OnceLock<Calib> = OnceLock::new();
     CALIB.get_or_init(|| {
-        Calib::parse(SYNTHETIC_CALIB, Path::new("synthetic_calib.txt")).expect("the synthetic calib parses")
+        Calib::parse(SYNTHETIC_CALIB, Path::new("synthetic_calib.txt"))
+            .expect("the synthetic calib parses")
     })
 }
 

@@ -37,7 +37,11 @@ fn size_bound(profile: &Profile) -> (u128, u128) {
             expansion,
         } => {
             widths.extend(stem_channels);
-            widths.extend(middle_channels.iter().map(|&m| m.saturating_mul(*expansion)));
+            widths.extend(
+                middle_channels
+                    .iter()
+                    .map(|&m| m.saturating_mul(*expansion)),
+            );
             stem_channels.len() as u128 + 4 * units.iter().map(|&u| u as u128).sum::<u128>()
         }
         Backbone::Vgg { stages } => {
@@ -50,15 +54,22 @@ fn size_bound(profile: &Profile) -> (u128, u128) {
     let widest = widths.into_iter().max().unwrap_or(0) as u128;
     (
         convs,
-        convs.saturating_mul(widest.saturating_mul(widest)).saturating_mul(9),
+        convs
+            .saturating_mul(widest.saturating_mul(widest))
+            .saturating_mul(9),
     )
 }
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let path = Path::new("fuzz/profile.toml");
     let result = Profile::parse(text, path);
-    trace("Profile::parse", &result.as_ref().map(|p| &p.detector.profile));
+    trace(
+        "Profile::parse",
+        &result.as_ref().map(|p| &p.detector.profile),
+    );
     let profile = match result {
         Ok(profile) => profile,
         // Not one line when serde quotes a string value with a newline in it (README.md, findings).
@@ -75,13 +86,17 @@ fuzz_target!(|data: &[u8]| {
     }
     // Shape errors are the architecture not fitting the grid: refused, not a bug.
     let built = Network::from_profile(&profile, 0);
-    trace("Network::from_profile", &built.as_ref().map(|n| n.graph.nodes.len()));
+    trace(
+        "Network::from_profile",
+        &built.as_ref().map(|n| n.graph.nodes.len()),
+    );
     let Ok(mut network) = built else { return };
     let _ = network.summary().to_text(true);
     network.fold_batch_norms().expect("a built network folds");
     let bytes = network.onnx_bytes();
     let model = onnx_read::decode(&bytes, path).expect("exported bytes decode");
-    let (graph, config) = onnx_read::from_model_proto(&model, path).expect("an exported model reads back");
+    let (graph, config) =
+        onnx_read::from_model_proto(&model, path).expect("an exported model reads back");
     assert_eq!(config, network.config);
     let shapes = |g: &pixor_builder::Graph| g.nodes.iter().map(|n| n.shape).collect::<Vec<_>>();
     assert_eq!(shapes(&graph), shapes(&network.graph));

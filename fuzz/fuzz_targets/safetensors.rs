@@ -14,7 +14,8 @@ fn tiny_network() -> &'static Network {
     static NETWORK: OnceLock<Network> = OnceLock::new();
     NETWORK.get_or_init(|| {
         let text = include_str!("../../tests/golden/pixor-tiny.toml");
-        let profile = Profile::parse(text, Path::new("tests/golden/pixor-tiny.toml")).expect("the tiny profile parses");
+        let profile = Profile::parse(text, Path::new("tests/golden/pixor-tiny.toml"))
+            .expect("the tiny profile parses");
         Network::from_profile(&profile, 0).expect("the tiny profile builds")
     })
 }
@@ -32,7 +33,11 @@ fuzz_target!(|data: &[u8]| {
                 .validate()
                 .expect("imported statistics leave a valid config");
             for (name, tensor) in network.graph.params.iter() {
-                let before = pristine.graph.params.get(name).expect("no parameter appears");
+                let before = pristine
+                    .graph
+                    .params
+                    .get(name)
+                    .expect("no parameter appears");
                 assert_eq!(tensor.shape, before.shape, "{name}");
                 assert_eq!(tensor.data.len(), before.data.len(), "{name}");
             }

@@ -83,7 +83,10 @@ pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
     };
     let total = median(&mut totals);
     let model = plan.model();
-    let mut rows: Vec<(Duration, usize)> = per_node.iter_mut().map(|(&id, v)| (median(v), id)).collect();
+    let mut rows: Vec<(Duration, usize)> = per_node
+        .iter_mut()
+        .map(|(&id, v)| (median(v), id))
+        .collect();
     rows.sort_by_key(|r| std::cmp::Reverse(r.0));
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     println!(
@@ -98,18 +101,35 @@ pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
     for &(d, id) in rows.iter().take(args.top) {
         let node = model.node(id);
         let op = format!("{}", node.op.name());
-        let info = node.op.info().ok().map(|i| i.join("; ")).unwrap_or_default();
-        println!("{:>9.1} {:>5.1}%  {:<40} {op} {}", ms(d), 100.0 * d.as_secs_f64() / total.as_secs_f64(), node.name, info.chars().take(600).collect::<String>());
+        let info = node
+            .op
+            .info()
+            .ok()
+            .map(|i| i.join("; "))
+            .unwrap_or_default();
+        println!(
+            "{:>9.1} {:>5.1}%  {:<40} {op} {}",
+            ms(d),
+            100.0 * d.as_secs_f64() / total.as_secs_f64(),
+            node.name,
+            info.chars().take(600).collect::<String>()
+        );
     }
     let mut by_op: HashMap<String, Duration> = HashMap::new();
     for &(d, id) in &rows {
-        *by_op.entry(model.node(id).op.name().to_string()).or_default() += d;
+        *by_op
+            .entry(model.node(id).op.name().to_string())
+            .or_default() += d;
     }
     let mut by_op: Vec<_> = by_op.into_iter().collect();
     by_op.sort_by_key(|o| std::cmp::Reverse(o.1));
     println!("\nby operator:");
     for (op, d) in by_op.iter().take(12) {
-        println!("{:>9.1} {:>5.1}%  {op}", ms(*d), 100.0 * d.as_secs_f64() / total.as_secs_f64());
+        println!(
+            "{:>9.1} {:>5.1}%  {op}",
+            ms(*d),
+            100.0 * d.as_secs_f64() / total.as_secs_f64()
+        );
     }
     Ok(())
 }

@@ -65,25 +65,51 @@ pub struct NumpySetting {
 
 impl NumpySetting {
     /// numpy's default: it asks for huge pages (which the kernel may or may not grant).
-    pub const DEFAULT: NumpySetting = NumpySetting { name: "numpy's default (asks for huge pages)", variable: "NUMPY_MADVISE_HUGEPAGE", value: None };
+    pub const DEFAULT: NumpySetting = NumpySetting {
+        name: "numpy's default (asks for huge pages)",
+        variable: "NUMPY_MADVISE_HUGEPAGE",
+        value: None,
+    };
     /// numpy asks the kernel for huge pages for large arrays by default; where the kernel
     /// must compact memory to find them a call can take 10× longer, and without them the
     /// 85 MB tensor's first touches were faster here too (measured 2026-12-14).
-    pub const NO_HUGE_PAGES: NumpySetting = NumpySetting { name: "NUMPY_MADVISE_HUGEPAGE=0", variable: "NUMPY_MADVISE_HUGEPAGE", value: Some("0") };
+    pub const NO_HUGE_PAGES: NumpySetting = NumpySetting {
+        name: "NUMPY_MADVISE_HUGEPAGE=0",
+        variable: "NUMPY_MADVISE_HUGEPAGE",
+        value: Some("0"),
+    };
 }
 
 /// As [`run`], numpy set up as `setting` says.
-pub fn run_with(python: &Path, what: &str, args: &[OsString], setting: &NumpySetting) -> anyhow::Result<Vec<ReferenceItem>> {
+pub fn run_with(
+    python: &Path,
+    what: &str,
+    args: &[OsString],
+    setting: &NumpySetting,
+) -> anyhow::Result<Vec<ReferenceItem>> {
     run_in(python, what, args, Some(setting))
 }
 
 /// The interpreter inherits this process's environment, but for `setting`'s variable.
-fn run_in(python: &Path, what: &str, args: &[OsString], setting: Option<&NumpySetting>) -> anyhow::Result<Vec<ReferenceItem>> {
+fn run_in(
+    python: &Path,
+    what: &str,
+    args: &[OsString],
+    setting: Option<&NumpySetting>,
+) -> anyhow::Result<Vec<ReferenceItem>> {
     let script = pixor_testkit::workspace_root().join("tools/bench_reference.py");
     let mut command = Command::new(python);
     match setting {
-        Some(NumpySetting { variable, value: Some(value), .. }) => command.env(variable, value),
-        Some(NumpySetting { variable, value: None, .. }) => command.env_remove(variable),
+        Some(NumpySetting {
+            variable,
+            value: Some(value),
+            ..
+        }) => command.env(variable, value),
+        Some(NumpySetting {
+            variable,
+            value: None,
+            ..
+        }) => command.env_remove(variable),
         None => &mut command,
     };
     let out = command

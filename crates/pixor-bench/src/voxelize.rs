@@ -50,7 +50,9 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     }
     // The Rust passes run inside a pool of their own, as a Detector runs each frame:
     // called from outside a pool, every parallel loop would first hand itself over to one.
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -84,7 +86,8 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     // numpy's speed here depends on whether it asks for huge pages (its default): the
     // reference is whichever setting is faster in this run, the other is printed beside it.
     let settings = [NumpySetting::DEFAULT, NumpySetting::NO_HUGE_PAGES];
-    let mut numpy_by_setting: Vec<Vec<ReferenceItem>> = settings.iter().map(|_| Vec::new()).collect();
+    let mut numpy_by_setting: Vec<Vec<ReferenceItem>> =
+        settings.iter().map(|_| Vec::new()).collect();
     let mut scratch = vec![1.0f32; voxelizer.tensor_len()];
     // Blocks of Rust passes alternate with numpy calls, so that a change of load on the
     // machine during the run reaches both sides.
@@ -118,7 +121,11 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
                 let stats = stats.with_context(|| frame.path.display().to_string())?;
                 std::hint::black_box(voxelizer.columns().len());
                 if stats != t.stats {
-                    bail!("frame {}: the columns-only pass counted {stats:?}, the dense one {:?}", frame.name, t.stats);
+                    bail!(
+                        "frame {}: the columns-only pass counted {stats:?}, the dense one {:?}",
+                        frame.name,
+                        t.stats
+                    );
                 }
                 if pass >= warmup {
                     t.columns.push(columns);
@@ -139,7 +146,12 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         for (setting, numpy) in settings.iter().zip(&mut numpy_by_setting) {
             let answer = reference::run_with(&python, "voxelize", &py_args, setting)?;
             if answer.len() != frames.len() {
-                bail!("the numpy reference ({}) timed {} frames, not {}", setting.name, answer.len(), frames.len());
+                bail!(
+                    "the numpy reference ({}) timed {} frames, not {}",
+                    setting.name,
+                    answer.len(),
+                    frames.len()
+                );
             }
             if numpy.is_empty() {
                 *numpy = answer;
@@ -155,16 +167,28 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     let mut medians = Vec::new();
     for numpy in &numpy_by_setting {
         let calls: Vec<f64> = numpy.iter().flat_map(|item| item.ms()).collect();
-        medians.push(Summary::of_ms(&calls).context("no numpy timings")?.median_ms);
+        medians.push(
+            Summary::of_ms(&calls)
+                .context("no numpy timings")?
+                .median_ms,
+        );
     }
-    let fastest = (0..settings.len()).min_by(|&a, &b| medians[a].total_cmp(&medians[b])).unwrap_or(0);
+    let fastest = (0..settings.len())
+        .min_by(|&a, &b| medians[a].total_cmp(&medians[b]))
+        .unwrap_or(0);
     // Both settings answered for the same frames and voxelized them alike.
     for (setting, numpy) in settings.iter().zip(&numpy_by_setting) {
         for (frame, (t, reference)) in frames.iter().zip(times.iter().zip(numpy)) {
             if reference.name != frame.name {
-                bail!("the numpy reference ({}) answered for frame {} where {} was expected", setting.name, reference.name, frame.name);
+                bail!(
+                    "the numpy reference ({}) answered for frame {} where {} was expected",
+                    setting.name,
+                    reference.name,
+                    frame.name
+                );
             }
-            check_stats(&frame.name, &t.stats, reference.stats.as_ref()).with_context(|| setting.name)?;
+            check_stats(&frame.name, &t.stats, reference.stats.as_ref())
+                .with_context(|| setting.name)?;
         }
     }
     let numpy = std::mem::take(&mut numpy_by_setting[fastest]);
@@ -182,8 +206,16 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         args.runs,
         args.reference_runs,
     );
-    let each: Vec<String> = settings.iter().zip(&medians).map(|(s, m)| format!("{} {} ms", s.name, fmt_ms(*m))).collect();
-    println!("numpy, median a call: {}; the reference below is the faster, {}", each.join(", "), settings[fastest].name);
+    let each: Vec<String> = settings
+        .iter()
+        .zip(&medians)
+        .map(|(s, m)| format!("{} {} ms", s.name, fmt_ms(*m)))
+        .collect();
+    println!(
+        "numpy, median a call: {}; the reference below is the faster, {}",
+        each.join(", "),
+        settings[fastest].name
+    );
     println!("rust columns: the occupied columns only, what the tract path's sparse stem reads; rust dense: also the dense tensor, what onnxruntime and --plain-graph read");
     println!("medians in ms [p10–p90]");
     let row = |name: &str, points: &str, n: &Summary, c: &Summary, d: &Summary, z: &Summary| {
@@ -202,9 +234,18 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
     };
     println!(
         "{:<8} {:>7} {:>19} {:>19} {:>19} {:>19} {:>9} {:>9} {:>9}",
-        "frame", "points", "numpy", "rust columns", "rust dense", "zero tensor", "np/cols", "np/dense", "zero/dns"
+        "frame",
+        "points",
+        "numpy",
+        "rust columns",
+        "rust dense",
+        "zero tensor",
+        "np/cols",
+        "np/dense",
+        "zero/dns"
     );
-    let (mut all_numpy, mut all_columns, mut all_dense, mut all_zero) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut all_numpy, mut all_columns, mut all_dense, mut all_zero) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for ((frame, t), reference) in frames.iter().zip(&times).zip(&numpy) {
         let n = Summary::of_ms(&reference.ms()).context("no numpy timings")?;
         let c = Summary::of_durations(&t.columns).context("no Rust timings")?;

@@ -15,10 +15,18 @@ impl Graph {
             if !matches!(self.nodes[id].op, Op::BatchNorm { .. }) {
                 continue;
             }
-            let ends_branch = self.consumers(id).iter().any(|&c| self.nodes[c].op == Op::Add);
+            let ends_branch = self
+                .consumers(id)
+                .iter()
+                .any(|&c| self.nodes[c].op == Op::Add);
             let gamma = if ends_branch { (0.1, 0.3) } else { (0.5, 1.5) };
             let prefix = self.nodes[id].name.clone();
-            for (suffix, (lo, hi)) in [("weight", gamma), ("bias", (-0.2, 0.2)), ("running_mean", (-0.2, 0.2)), ("running_var", (0.5, 1.5))] {
+            for (suffix, (lo, hi)) in [
+                ("weight", gamma),
+                ("bias", (-0.2, 0.2)),
+                ("running_mean", (-0.2, 0.2)),
+                ("running_var", (0.5, 1.5)),
+            ] {
                 let name = format!("{prefix}.{suffix}");
                 if let Some(t) = self.params.get(&name) {
                     let fresh = uniform(t.shape.clone(), lo, hi, seed, &name);

@@ -17,7 +17,8 @@ pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
             continue;
         };
         let conv_id = graph.nodes[id].inputs[0];
-        let sole_reader = graph.consumers(conv_id) == [id] && !graph.outputs.iter().any(|(_, o)| *o == conv_id);
+        let sole_reader =
+            graph.consumers(conv_id) == [id] && !graph.outputs.iter().any(|(_, o)| *o == conv_id);
         let Op::Conv(conv) = &graph.nodes[conv_id].op else {
             id += 1;
             continue;
@@ -26,8 +27,17 @@ pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
             id += 1;
             continue;
         }
-        let (bn, cv) = (graph.nodes[id].name.clone(), graph.nodes[conv_id].name.clone());
-        let get = |g: &Graph, n: &str| g.params.get(n).cloned().ok_or_else(|| BuildError::Shape { node: bn.clone(), op: "BatchNormalization", detail: format!("parameter {n} is missing") });
+        let (bn, cv) = (
+            graph.nodes[id].name.clone(),
+            graph.nodes[conv_id].name.clone(),
+        );
+        let get = |g: &Graph, n: &str| {
+            g.params.get(n).cloned().ok_or_else(|| BuildError::Shape {
+                node: bn.clone(),
+                op: "BatchNormalization",
+                detail: format!("parameter {n} is missing"),
+            })
+        };
         let gamma = get(graph, &format!("{bn}.weight"))?;
         let beta = get(graph, &format!("{bn}.bias"))?;
         let mean = get(graph, &format!("{bn}.running_mean"))?;
@@ -35,7 +45,11 @@ pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
         let weight = get(graph, &format!("{cv}.weight"))?;
         let out_channels = weight.shape[0];
         let per_out = weight.len() / out_channels;
-        let bias = if conv.bias { get(graph, &format!("{cv}.bias"))?.data } else { vec![0.0; out_channels] };
+        let bias = if conv.bias {
+            get(graph, &format!("{cv}.bias"))?.data
+        } else {
+            vec![0.0; out_channels]
+        };
 
         let mut new_weight = weight.data.clone();
         let mut new_bias = vec![0.0f32; out_channels];
@@ -44,10 +58,23 @@ pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
             for w in &mut new_weight[o * per_out..(o + 1) * per_out] {
                 *w = (*w as f64 * scale) as f32;
             }
-            new_bias[o] = ((bias[o] as f64 - mean.data[o] as f64) * scale + beta.data[o] as f64) as f32;
+            new_bias[o] =
+                ((bias[o] as f64 - mean.data[o] as f64) * scale + beta.data[o] as f64) as f32;
         }
-        graph.params.insert(format!("{cv}.weight"), Tensor { shape: weight.shape.clone(), data: new_weight });
-        graph.params.insert(format!("{cv}.bias"), Tensor { shape: vec![out_channels], data: new_bias });
+        graph.params.insert(
+            format!("{cv}.weight"),
+            Tensor {
+                shape: weight.shape.clone(),
+                data: new_weight,
+            },
+        );
+        graph.params.insert(
+            format!("{cv}.bias"),
+            Tensor {
+                shape: vec![out_channels],
+                data: new_bias,
+            },
+        );
         for suffix in crate::ir::BN_SUFFIXES {
             graph.params.remove(&format!("{bn}.{suffix}"));
         }
@@ -64,7 +91,15 @@ pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
 /// Removes node `id`, redirecting its readers to `replacement`.
 fn remove_node(graph: &mut Graph, id: usize, replacement: usize) {
     graph.nodes.remove(id);
-    let remap = |i: usize| if i == id { replacement } else if i > id { i - 1 } else { i };
+    let remap = |i: usize| {
+        if i == id {
+            replacement
+        } else if i > id {
+            i - 1
+        } else {
+            i
+        }
+    };
     for node in &mut graph.nodes {
         for input in &mut node.inputs {
             *input = remap(*input);

@@ -24,7 +24,12 @@ pub struct GraphBuilder {
 
 impl GraphBuilder {
     pub fn new(seed: u64) -> Self {
-        GraphBuilder { graph: Graph::default(), seed, names: Default::default(), parameter_values: 0 }
+        GraphBuilder {
+            graph: Graph::default(),
+            seed,
+            names: Default::default(),
+            parameter_values: 0,
+        }
     }
 
     pub fn shape(&self, id: NodeId) -> Shape {
@@ -33,7 +38,12 @@ impl GraphBuilder {
 
     pub fn input(&mut self, name: &str, shape: Shape) -> NodeId {
         self.names.insert(name.into());
-        self.graph.nodes.push(Node { name: name.into(), op: Op::Input, inputs: vec![], shape });
+        self.graph.nodes.push(Node {
+            name: name.into(),
+            op: Op::Input,
+            inputs: vec![],
+            shape,
+        });
         self.graph.nodes.len() - 1
     }
 
@@ -42,12 +52,18 @@ impl GraphBuilder {
     /// var 1). Architectures may adjust a layer's start afterwards (the residual
     /// branches' last BN starts at zero, the score head at the focal-loss prior).
     pub fn add(&mut self, name: &str, op: Op, inputs: &[NodeId]) -> Result<NodeId, BuildError> {
-        let refuse = |detail: String| BuildError::Shape { node: name.into(), op: op.onnx_type(), detail };
+        let refuse = |detail: String| BuildError::Shape {
+            node: name.into(),
+            op: op.onnx_type(),
+            detail,
+        };
         if self.names.contains(name) {
             return Err(refuse("duplicate node name".into()));
         }
         if self.graph.nodes.len() >= MAX_NODES {
-            return Err(refuse(format!("the network would have more than {MAX_NODES} nodes (the limit of a built network)")));
+            return Err(refuse(format!(
+                "the network would have more than {MAX_NODES} nodes (the limit of a built network)"
+            )));
         }
         let shapes: Vec<Shape> = inputs.iter().map(|&i| self.graph.nodes[i].shape).collect();
         if let Some(first) = shapes.first() {
@@ -63,7 +79,9 @@ impl GraphBuilder {
                     }
                 }
                 let tensor = match (suffix, &op) {
-                    ("weight", Op::Conv(_) | Op::ConvTranspose(_)) => kaiming_normal(shape, self.seed, &pname),
+                    ("weight", Op::Conv(_) | Op::ConvTranspose(_)) => {
+                        kaiming_normal(shape, self.seed, &pname)
+                    }
                     ("weight" | "running_var", Op::BatchNorm { .. }) => Tensor::filled(shape, 1.0),
                     _ => Tensor::zeros(shape),
                 };
@@ -72,20 +90,46 @@ impl GraphBuilder {
         }
         let shape = infer_shape(name, &op, &shapes, &self.graph.params)?;
         self.names.insert(name.into());
-        self.graph.nodes.push(Node { name: name.into(), op, inputs: inputs.to_vec(), shape });
+        self.graph.nodes.push(Node {
+            name: name.into(),
+            op,
+            inputs: inputs.to_vec(),
+            shape,
+        });
         Ok(self.graph.nodes.len() - 1)
     }
 
     /// A square convolution with symmetric padding `pad`.
     // The arguments are the ones a Conv2d reads as; a struct would only rename them.
     #[allow(clippy::too_many_arguments)]
-    pub fn conv(&mut self, name: &str, x: NodeId, out: usize, kernel: usize, stride: usize, pad: usize, bias: bool) -> Result<NodeId, BuildError> {
-        let op = Op::Conv(Conv { out_channels: out, kernel: [kernel; 2], stride: [stride; 2], pads: [pad; 4], bias });
+    pub fn conv(
+        &mut self,
+        name: &str,
+        x: NodeId,
+        out: usize,
+        kernel: usize,
+        stride: usize,
+        pad: usize,
+        bias: bool,
+    ) -> Result<NodeId, BuildError> {
+        let op = Op::Conv(Conv {
+            out_channels: out,
+            kernel: [kernel; 2],
+            stride: [stride; 2],
+            pads: [pad; 4],
+            bias,
+        });
         self.add(name, op, &[x])
     }
 
     pub fn batch_norm(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
-        self.add(name, Op::BatchNorm { epsilon: BN_EPSILON }, &[x])
+        self.add(
+            name,
+            Op::BatchNorm {
+                epsilon: BN_EPSILON,
+            },
+            &[x],
+        )
     }
 
     pub fn relu(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
@@ -101,7 +145,15 @@ impl GraphBuilder {
     pub fn max_pool2(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
         let s = self.shape(x);
         let pads = [0, 0, s[2] % 2, s[3] % 2];
-        self.add(name, Op::MaxPool(MaxPool { kernel: [2, 2], stride: [2, 2], pads }), &[x])
+        self.add(
+            name,
+            Op::MaxPool(MaxPool {
+                kernel: [2, 2],
+                stride: [2, 2],
+                pads,
+            }),
+            &[x],
+        )
     }
 
     /// A square transposed convolution whose output is exactly `target` (H, W).
@@ -109,7 +161,15 @@ impl GraphBuilder {
     /// Padding is chosen as PyTorch's `padding = kernel / 2` with `output_padding`
     /// where that reaches the target; otherwise the end padding is adjusted (ONNX
     /// allows asymmetric pads). Pads and output_padding are always written explicitly.
-    pub fn conv_transpose_to(&mut self, name: &str, x: NodeId, out: usize, kernel: usize, stride: usize, target: [usize; 2]) -> Result<NodeId, BuildError> {
+    pub fn conv_transpose_to(
+        &mut self,
+        name: &str,
+        x: NodeId,
+        out: usize,
+        kernel: usize,
+        stride: usize,
+        target: [usize; 2],
+    ) -> Result<NodeId, BuildError> {
         let input = self.shape(x);
         let begin = kernel / 2;
         let mut pads = [begin, begin, begin, begin];
@@ -136,11 +196,22 @@ impl GraphBuilder {
             pads[2 + axis] = end;
             output_padding[axis] = op;
         }
-        let op = Op::ConvTranspose(ConvTranspose { out_channels: out, kernel: [kernel; 2], stride: [stride; 2], pads, output_padding, bias: true });
+        let op = Op::ConvTranspose(ConvTranspose {
+            out_channels: out,
+            kernel: [kernel; 2],
+            stride: [stride; 2],
+            pads,
+            output_padding,
+            bias: true,
+        });
         let id = self.add(name, op, &[x])?;
         let got = self.shape(id);
         if [got[2], got[3]] != target {
-            return Err(BuildError::Shape { node: name.into(), op: "ConvTranspose", detail: format!("reached {got:?}, wanted {target:?}") });
+            return Err(BuildError::Shape {
+                node: name.into(),
+                op: "ConvTranspose",
+                detail: format!("reached {got:?}, wanted {target:?}"),
+            });
         }
         Ok(id)
     }
@@ -167,7 +238,9 @@ mod tests {
         let mut b = GraphBuilder::new(0);
         let x = b.input("x", [1, 128, 100, 88]);
         let d = b.conv_transpose_to("d", x, 96, 3, 2, [200, 175]).unwrap();
-        let Op::ConvTranspose(c) = &b.graph.nodes[d].op else { unreachable!() };
+        let Op::ConvTranspose(c) = &b.graph.nodes[d].op else {
+            unreachable!()
+        };
         assert_eq!((c.pads, c.output_padding), ([1, 1, 1, 1], [1, 0]));
         // 63 -> 125 and 62 -> 125 both reachable; the second needs asymmetric pads.
         let y = b.input("y", [1, 8, 25, 62]);

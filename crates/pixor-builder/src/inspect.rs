@@ -34,7 +34,12 @@ pub struct ModelSummary {
 }
 
 pub fn summarize(graph: &Graph, config: &DetectorConfig) -> ModelSummary {
-    let input = graph.nodes.iter().find(|n| n.op == Op::Input).map(|n| (n.name.clone(), n.shape)).unwrap_or_default();
+    let input = graph
+        .nodes
+        .iter()
+        .find(|n| n.op == Op::Input)
+        .map(|n| (n.name.clone(), n.shape))
+        .unwrap_or_default();
     let mut op_counts = BTreeMap::new();
     let layers = graph
         .nodes
@@ -63,7 +68,11 @@ pub fn summarize(graph: &Graph, config: &DetectorConfig) -> ModelSummary {
     ModelSummary {
         profile: config.profile.clone(),
         input,
-        outputs: graph.outputs.iter().map(|(name, id)| (name.clone(), graph.nodes[*id].shape)).collect(),
+        outputs: graph
+            .outputs
+            .iter()
+            .map(|(name, id)| (name.clone(), graph.nodes[*id].shape))
+            .collect(),
         layers,
         op_counts,
         parameters: graph.trainable_parameter_count(),
@@ -95,19 +104,63 @@ impl ModelSummary {
         for (name, shape) in &self.outputs {
             let _ = writeln!(s, "output       {name} {shape:?}");
         }
-        let _ = writeln!(s, "parameters   {} trainable ({} values stored)", group_digits(self.parameters as u64), group_digits(self.stored_values as u64));
-        let _ = writeln!(s, "MACs         {} ({:.2} G per frame)", group_digits(self.macs), self.macs as f64 / 1e9);
-        let ops: Vec<String> = self.op_counts.iter().map(|(op, n)| format!("{op} {n}")).collect();
+        let _ = writeln!(
+            s,
+            "parameters   {} trainable ({} values stored)",
+            group_digits(self.parameters as u64),
+            group_digits(self.stored_values as u64)
+        );
+        let _ = writeln!(
+            s,
+            "MACs         {} ({:.2} G per frame)",
+            group_digits(self.macs),
+            self.macs as f64 / 1e9
+        );
+        let ops: Vec<String> = self
+            .op_counts
+            .iter()
+            .map(|(op, n)| format!("{op} {n}"))
+            .collect();
         let _ = writeln!(s, "layers       {} ({})", self.layers.len(), ops.join(", "));
         let c = &self.config;
-        let _ = writeln!(s, "roi          x {:?} y {:?} z {:?} m, {} m cells, {} m slices", c.roi.x, c.roi.y, c.roi.z, c.resolution.xy, c.resolution.z);
-        let _ = writeln!(s, "channels     {} ({} .. {})", c.channels.len(), c.channels.first().map_or("", |x| x), c.channels.last().map_or("", |x| x));
-        let _ = writeln!(s, "decoding     stride {}, anchor {:?}, score > {}, NMS IoU {}, top {}", c.output_stride, c.cell_anchor, c.score_threshold, c.nms_iou, c.pre_nms_top_k);
-        let _ = writeln!(s, "targets      mean {:?} std {:?}", c.target_mean, c.target_std);
+        let _ = writeln!(
+            s,
+            "roi          x {:?} y {:?} z {:?} m, {} m cells, {} m slices",
+            c.roi.x, c.roi.y, c.roi.z, c.resolution.xy, c.resolution.z
+        );
+        let _ = writeln!(
+            s,
+            "channels     {} ({} .. {})",
+            c.channels.len(),
+            c.channels.first().map_or("", |x| x),
+            c.channels.last().map_or("", |x| x)
+        );
+        let _ = writeln!(
+            s,
+            "decoding     stride {}, anchor {:?}, score > {}, NMS IoU {}, top {}",
+            c.output_stride, c.cell_anchor, c.score_threshold, c.nms_iou, c.pre_nms_top_k
+        );
+        let _ = writeln!(
+            s,
+            "targets      mean {:?} std {:?}",
+            c.target_mean, c.target_std
+        );
         if with_layers {
-            let _ = writeln!(s, "\n{:<40} {:<20} {:>22} {:>10} {:>16}", "layer", "op", "output shape", "params", "MACs");
+            let _ = writeln!(
+                s,
+                "\n{:<40} {:<20} {:>22} {:>10} {:>16}",
+                "layer", "op", "output shape", "params", "MACs"
+            );
             for l in &self.layers {
-                let _ = writeln!(s, "{:<40} {:<20} {:>22} {:>10} {:>16}", l.name, l.op, format!("{:?}", l.shape), l.parameters, group_digits(l.macs));
+                let _ = writeln!(
+                    s,
+                    "{:<40} {:<20} {:>22} {:>10} {:>16}",
+                    l.name,
+                    l.op,
+                    format!("{:?}", l.shape),
+                    l.parameters,
+                    group_digits(l.macs)
+                );
             }
         }
         s

@@ -41,7 +41,9 @@ pub enum Op {
     Input,
     Conv(Conv),
     ConvTranspose(ConvTranspose),
-    BatchNorm { epsilon: f32 },
+    BatchNorm {
+        epsilon: f32,
+    },
     Relu,
     Sigmoid,
     Add,
@@ -72,14 +74,20 @@ impl Op {
         let c_in = input[1];
         match self {
             Op::Conv(c) => {
-                let mut v = vec![("weight", vec![c.out_channels, c_in, c.kernel[0], c.kernel[1]])];
+                let mut v = vec![(
+                    "weight",
+                    vec![c.out_channels, c_in, c.kernel[0], c.kernel[1]],
+                )];
                 if c.bias {
                     v.push(("bias", vec![c.out_channels]));
                 }
                 v
             }
             Op::ConvTranspose(c) => {
-                let mut v = vec![("weight", vec![c_in, c.out_channels, c.kernel[0], c.kernel[1]])];
+                let mut v = vec![(
+                    "weight",
+                    vec![c_in, c.out_channels, c.kernel[0], c.kernel[1]],
+                )];
                 if c.bias {
                     v.push(("bias", vec![c.out_channels]));
                 }
@@ -135,7 +143,11 @@ pub struct Graph {
 }
 
 fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
-    BuildError::Shape { node: node.to_string(), op: op.onnx_type(), detail }
+    BuildError::Shape {
+        node: node.to_string(),
+        op: op.onnx_type(),
+        detail,
+    }
 }
 
 /// Output extent of a window op; `None` when the window does not fit or the
@@ -143,40 +155,81 @@ fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
 fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option<usize> {
     let padded = input.checked_add(pad)?;
     // A kernel of 0 (a MaxPool without kernel_shape) over usize::MAX padded cells overflows the + 1.
-    (padded >= kernel && stride > 0).then(|| ((padded - kernel) / stride).checked_add(1)).flatten()
+    (padded >= kernel && stride > 0)
+        .then(|| ((padded - kernel) / stride).checked_add(1))
+        .flatten()
 }
 
 /// Output shape of `op` named `node` applied to `inputs`, checking the parameters'
 /// shapes in `params` where the op has any.
-pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Result<Shape, BuildError> {
+pub fn infer_shape(
+    node: &str,
+    op: &Op,
+    inputs: &[Shape],
+    params: &Params,
+) -> Result<Shape, BuildError> {
     if !op.arity().contains(&inputs.len()) {
-        return Err(shape_error(node, op, format!("takes {:?} inputs, got {}", op.arity(), inputs.len())));
+        return Err(shape_error(
+            node,
+            op,
+            format!("takes {:?} inputs, got {}", op.arity(), inputs.len()),
+        ));
     }
     if let Some(first) = inputs.first() {
         for (suffix, expected) in op.param_specs(first) {
             let name = format!("{node}.{suffix}");
             match params.get(&name) {
-                None => return Err(shape_error(node, op, format!("parameter {name} is missing"))),
+                None => {
+                    return Err(shape_error(
+                        node,
+                        op,
+                        format!("parameter {name} is missing"),
+                    ))
+                }
                 Some(t) if t.shape != expected => {
                     return Err(shape_error(
                         node,
                         op,
-                        format!("parameter {name} has shape {:?} but input {first:?} needs {expected:?}", t.shape),
+                        format!(
+                        "parameter {name} has shape {:?} but input {first:?} needs {expected:?}",
+                        t.shape
+                    ),
                     ))
                 }
                 Some(_) => {}
             }
         }
     }
-    let spatial = |x: &Shape, k: [usize; 2], s: [usize; 2], p: [usize; 4]| -> Result<[usize; 2], BuildError> {
-        let out = |axis: usize| spatial_out(x[2 + axis], k[axis], s[axis], p[axis].checked_add(p[axis + 2])?);
+    let spatial = |x: &Shape,
+                   k: [usize; 2],
+                   s: [usize; 2],
+                   p: [usize; 4]|
+     -> Result<[usize; 2], BuildError> {
+        let out = |axis: usize| {
+            spatial_out(
+                x[2 + axis],
+                k[axis],
+                s[axis],
+                p[axis].checked_add(p[axis + 2])?,
+            )
+        };
         match (out(0), out(1)) {
             (Some(h), Some(w)) => Ok([h, w]),
-            _ => Err(shape_error(node, op, format!("kernel {k:?} with pads {p:?} does not fit input {x:?}"))),
+            _ => Err(shape_error(
+                node,
+                op,
+                format!("kernel {k:?} with pads {p:?} does not fit input {x:?}"),
+            )),
         }
     };
     let shape = match op {
-        Op::Input => return Err(shape_error(node, op, "an input has no inferred shape".into())),
+        Op::Input => {
+            return Err(shape_error(
+                node,
+                op,
+                "an input has no inferred shape".into(),
+            ))
+        }
         Op::Conv(c) => {
             let [h, w] = spatial(&inputs[0], c.kernel, c.stride, c.pads)?;
             [inputs[0][0], c.out_channels, h, w]
@@ -195,7 +248,14 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
                     .and_then(|v| v.checked_add(c.output_padding[axis]));
                 let pads = c.pads[axis].checked_add(c.pads[axis + 2]);
                 let (Some(full), Some(pads)) = (full, pads) else {
-                    return Err(shape_error(node, op, format!("sizes overflow: stride {:?}, kernel {:?}, pads {:?}", c.stride, c.kernel, c.pads)));
+                    return Err(shape_error(
+                        node,
+                        op,
+                        format!(
+                            "sizes overflow: stride {:?}, kernel {:?}, pads {:?}",
+                            c.stride, c.kernel, c.pads
+                        ),
+                    ));
                 };
                 if c.output_padding[axis] >= c.stride[axis] || full <= pads {
                     return Err(shape_error(
@@ -214,7 +274,11 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
         Op::BatchNorm { .. } | Op::Relu | Op::Sigmoid => inputs[0],
         Op::Add => {
             if inputs[0] != inputs[1] {
-                return Err(shape_error(node, op, format!("operand shapes differ: {:?} and {:?}", inputs[0], inputs[1])));
+                return Err(shape_error(
+                    node,
+                    op,
+                    format!("operand shapes differ: {:?} and {:?}", inputs[0], inputs[1]),
+                ));
             }
             inputs[0]
         }
@@ -225,11 +289,18 @@ pub fn infer_shape(node: &str, op: &Op, inputs: &[Shape], params: &Params) -> Re
                     return Err(shape_error(
                         node,
                         op,
-                        format!("inputs {:?} and {s:?} differ outside the channel axis", inputs[0]),
+                        format!(
+                            "inputs {:?} and {s:?} differ outside the channel axis",
+                            inputs[0]
+                        ),
                     ));
                 }
                 out[1] = out[1].checked_add(s[1]).ok_or_else(|| {
-                    shape_error(node, op, format!("the channels of its {} inputs overflow", inputs.len()))
+                    shape_error(
+                        node,
+                        op,
+                        format!("the channels of its {} inputs overflow", inputs.len()),
+                    )
                 })?;
             }
             out
@@ -244,7 +315,10 @@ impl Graph {
     }
 
     pub fn output_shape(&self, name: &str) -> Option<Shape> {
-        self.outputs.iter().find(|(n, _)| n == name).map(|(_, id)| self.nodes[*id].shape)
+        self.outputs
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, id)| self.nodes[*id].shape)
     }
 
     /// Re-runs shape inference over the whole graph, refreshing each node's shape;
@@ -256,7 +330,11 @@ impl Graph {
                 continue;
             }
             if let Some(&bad) = node.inputs.iter().find(|&&i| i >= id) {
-                return Err(shape_error(&node.name, &node.op, format!("input {bad} is not computed before it")));
+                return Err(shape_error(
+                    &node.name,
+                    &node.op,
+                    format!("input {bad} is not computed before it"),
+                ));
             }
             let inputs: Vec<Shape> = node.inputs.iter().map(|&i| self.nodes[i].shape).collect();
             let shape = infer_shape(&node.name, &node.op, &inputs, &self.params)?;
@@ -267,7 +345,9 @@ impl Graph {
 
     /// Ids of the nodes that read node `id`'s output.
     pub fn consumers(&self, id: NodeId) -> Vec<NodeId> {
-        (0..self.nodes.len()).filter(|&n| self.nodes[n].inputs.contains(&id)).collect()
+        (0..self.nodes.len())
+            .filter(|&n| self.nodes[n].inputs.contains(&id))
+            .collect()
     }
 
     /// Multiply-accumulates of one forward pass (convolutions only).
@@ -279,19 +359,31 @@ impl Graph {
     /// inputs; each input of a ConvTranspose is scattered to C_out × kernel outputs.
     pub fn node_macs(&self, id: NodeId) -> u64 {
         let n = &self.nodes[id];
-        let input = n.inputs.first().map(|&i| self.nodes[i].shape).unwrap_or_default();
+        let input = n
+            .inputs
+            .first()
+            .map(|&i| self.nodes[i].shape)
+            .unwrap_or_default();
         // Saturating: a graph read from a file may claim absurd sizes.
         let product = |v: &[usize]| v.iter().fold(1u64, |n, &d| n.saturating_mul(d as u64));
         match &n.op {
-            Op::Conv(c) => product(&n.shape).saturating_mul(product(&[input[1], c.kernel[0], c.kernel[1]])),
-            Op::ConvTranspose(c) => product(&input).saturating_mul(product(&[c.out_channels, c.kernel[0], c.kernel[1]])),
+            Op::Conv(c) => {
+                product(&n.shape).saturating_mul(product(&[input[1], c.kernel[0], c.kernel[1]]))
+            }
+            Op::ConvTranspose(c) => {
+                product(&input).saturating_mul(product(&[c.out_channels, c.kernel[0], c.kernel[1]]))
+            }
             _ => 0,
         }
     }
 
     /// Count of trainable parameters: everything but BatchNorm running statistics.
     pub fn trainable_parameter_count(&self) -> usize {
-        self.params.iter().filter(|(name, _)| !crate::params::is_running_stat(name)).map(|(_, t)| t.len()).sum()
+        self.params
+            .iter()
+            .filter(|(name, _)| !crate::params::is_running_stat(name))
+            .map(|(_, t)| t.len())
+            .sum()
     }
 }
 
@@ -301,7 +393,13 @@ mod tests {
     use crate::params::Tensor;
 
     fn conv(out: usize, k: usize, s: usize, p: usize) -> Op {
-        Op::Conv(Conv { out_channels: out, kernel: [k; 2], stride: [s; 2], pads: [p; 4], bias: false })
+        Op::Conv(Conv {
+            out_channels: out,
+            kernel: [k; 2],
+            stride: [s; 2],
+            pads: [p; 4],
+            bias: false,
+        })
     }
 
     fn params_with(name: &str, shape: Vec<usize>) -> Params {
@@ -313,8 +411,14 @@ mod tests {
     #[test]
     fn conv_shapes_follow_the_onnx_formula() {
         let p = params_with("c.weight", vec![24, 32, 3, 3]);
-        assert_eq!(infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 800, 700]], &p).unwrap(), [1, 24, 400, 350]);
-        assert_eq!(infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 175, 175]], &p).unwrap(), [1, 24, 88, 88]);
+        assert_eq!(
+            infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 800, 700]], &p).unwrap(),
+            [1, 24, 400, 350]
+        );
+        assert_eq!(
+            infer_shape("c", &conv(24, 3, 2, 1), &[[1, 32, 175, 175]], &p).unwrap(),
+            [1, 24, 88, 88]
+        );
     }
 
     #[test]
@@ -329,33 +433,81 @@ mod tests {
         });
         let mut p = params_with("d.weight", vec![128, 96, 3, 3]);
         p.insert("d.bias".into(), Tensor::zeros(vec![96]));
-        assert_eq!(infer_shape("d", &op, &[[1, 128, 100, 88]], &p).unwrap(), [1, 96, 200, 175]);
+        assert_eq!(
+            infer_shape("d", &op, &[[1, 128, 100, 88]], &p).unwrap(),
+            [1, 96, 200, 175]
+        );
     }
 
     #[test]
     fn errors_name_the_node_and_the_shapes() {
         let p = params_with("backbone.conv1.weight", vec![32, 36, 3, 3]);
-        let err = infer_shape("backbone.conv1", &conv(32, 3, 1, 1), &[[1, 38, 800, 700]], &p).unwrap_err().to_string();
-        assert!(err.contains("backbone.conv1") && err.contains("[32, 36, 3, 3]") && err.contains("[32, 38, 3, 3]"), "{err}");
+        let err = infer_shape(
+            "backbone.conv1",
+            &conv(32, 3, 1, 1),
+            &[[1, 38, 800, 700]],
+            &p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("backbone.conv1")
+                && err.contains("[32, 36, 3, 3]")
+                && err.contains("[32, 38, 3, 3]"),
+            "{err}"
+        );
 
-        let err = infer_shape("p5", &Op::Add, &[[1, 128, 100, 88], [1, 128, 100, 87]], &Params::default())
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("p5") && err.contains("Add") && err.contains("[1, 128, 100, 87]"), "{err}");
+        let err = infer_shape(
+            "p5",
+            &Op::Add,
+            &[[1, 128, 100, 88], [1, 128, 100, 87]],
+            &Params::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("p5") && err.contains("Add") && err.contains("[1, 128, 100, 87]"),
+            "{err}"
+        );
 
-        let err = infer_shape("tiny", &Op::MaxPool(MaxPool { kernel: [5, 5], stride: [1, 1], pads: [0; 4] }), &[[1, 4, 3, 3]], &Params::default())
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("tiny") && err.contains("[1, 4, 3, 3]"), "{err}");
+        let err = infer_shape(
+            "tiny",
+            &Op::MaxPool(MaxPool {
+                kernel: [5, 5],
+                stride: [1, 1],
+                pads: [0; 4],
+            }),
+            &[[1, 4, 3, 3]],
+            &Params::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("tiny") && err.contains("[1, 4, 3, 3]"),
+            "{err}"
+        );
 
-        let err = infer_shape("c", &conv(32, 3, 1, 1), &[[1, 36, 8, 8]], &Params::default()).unwrap_err().to_string();
+        let err = infer_shape(
+            "c",
+            &conv(32, 3, 1, 1),
+            &[[1, 36, 8, 8]],
+            &Params::default(),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("c.weight is missing"), "{err}");
     }
 
     #[test]
     fn absurd_sizes_from_a_file_are_errors_not_overflows() {
         let p = params_with("c.weight", vec![1, 1, 3, 3]);
-        let huge = Op::Conv(Conv { out_channels: 1, kernel: [3; 2], stride: [1; 2], pads: [usize::MAX; 4], bias: false });
+        let huge = Op::Conv(Conv {
+            out_channels: 1,
+            kernel: [3; 2],
+            stride: [1; 2],
+            pads: [usize::MAX; 4],
+            bias: false,
+        });
         assert!(infer_shape("c", &huge, &[[1, 1, 8, 8]], &p).is_err());
         let mut p = params_with("d.weight", vec![1, 1, 3, 3]);
         p.insert("d.bias".into(), Tensor::zeros(vec![1]));
@@ -367,15 +519,19 @@ mod tests {
             output_padding: [0; 2],
             bias: true,
         });
-        let err = infer_shape("d", &op, &[[1, 1, 8, 8]], &p).unwrap_err().to_string();
+        let err = infer_shape("d", &op, &[[1, 1, 8, 8]], &p)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("node d") && err.contains("overflow"), "{err}");
     }
 
     #[test]
     fn concat_adds_channels_and_checks_the_rest() {
         let p = Params::default();
-        assert_eq!(infer_shape("cat", &Op::Concat, &[[1, 1, 4, 5], [1, 6, 4, 5]], &p).unwrap(), [1, 7, 4, 5]);
+        assert_eq!(
+            infer_shape("cat", &Op::Concat, &[[1, 1, 4, 5], [1, 6, 4, 5]], &p).unwrap(),
+            [1, 7, 4, 5]
+        );
         assert!(infer_shape("cat", &Op::Concat, &[[1, 1, 4, 5], [1, 6, 4, 6]], &p).is_err());
     }
 }
-

@@ -36,22 +36,35 @@ pub enum BuildError {
     #[error("{path}: invalid profile: {reason}")]
     Profile { path: String, reason: String },
     #[error("node {node} ({op}): {detail}")]
-    Shape { node: String, op: &'static str, detail: String },
+    Shape {
+        node: String,
+        op: &'static str,
+        detail: String,
+    },
     #[error("{path}: {reason}")]
     Weights { path: String, reason: String },
     #[error("{path}: {n} tensor(s) do not match the graph: {list}", n = mismatches.len(), list = join(mismatches))]
-    WeightMismatch { path: String, mismatches: Vec<WeightMismatch> },
+    WeightMismatch {
+        path: String,
+        mismatches: Vec<WeightMismatch>,
+    },
     #[error("{path}: {reason}")]
     Onnx { path: String, reason: String },
 }
 
 fn join(m: &[WeightMismatch]) -> String {
-    m.iter().map(|m| m.to_string()).collect::<Vec<_>>().join("; ")
+    m.iter()
+        .map(|m| m.to_string())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 impl BuildError {
     pub fn file(path: &Path, e: std::io::Error) -> Self {
-        BuildError::File { path: path.display().to_string(), reason: e.to_string() }
+        BuildError::File {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        }
     }
 }
 
@@ -64,7 +77,10 @@ pub struct Network {
 
 impl Network {
     pub fn from_profile(profile: &Profile, seed: u64) -> Result<Self, BuildError> {
-        Ok(Network { graph: arch::build(profile, seed)?, config: profile.detector_config() })
+        Ok(Network {
+            graph: arch::build(profile, seed)?,
+            config: profile.detector_config(),
+        })
     }
 
     /// Loads trained weights; target statistics recorded in the file replace the profile's.
@@ -79,7 +95,10 @@ impl Network {
         if let Some(std) = meta.target_std {
             config.target_std = std;
         }
-        config.validate().map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })?;
+        config.validate().map_err(|e| BuildError::Weights {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
         (self.graph, self.config) = (graph, config);
         Ok(())
     }
@@ -105,8 +124,14 @@ impl Network {
 /// a failed or interrupted write never leaves a partial file at `path`.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), BuildError> {
     use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;

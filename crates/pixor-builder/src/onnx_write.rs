@@ -12,7 +12,12 @@ const FLOAT: i32 = pb::tensor_proto::DataType::Float as i32;
 
 /// The name of the tensor node `id` produces: a graph output's name, else the node's.
 pub fn tensor_name(graph: &Graph, id: usize) -> &str {
-    graph.outputs.iter().find(|(_, o)| *o == id).map(|(n, _)| n.as_str()).unwrap_or(&graph.nodes[id].name)
+    graph
+        .outputs
+        .iter()
+        .find(|(_, o)| *o == id)
+        .map(|(n, _)| n.as_str())
+        .unwrap_or(&graph.nodes[id].name)
 }
 
 fn ints(name: &str, values: &[usize]) -> pb::AttributeProto {
@@ -25,11 +30,21 @@ fn ints(name: &str, values: &[usize]) -> pb::AttributeProto {
 }
 
 fn int(name: &str, value: i64) -> pb::AttributeProto {
-    pb::AttributeProto { name: name.into(), r#type: AttributeType::Int as i32, i: value, ..Default::default() }
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Int as i32,
+        i: value,
+        ..Default::default()
+    }
 }
 
 fn float(name: &str, value: f32) -> pb::AttributeProto {
-    pb::AttributeProto { name: name.into(), r#type: AttributeType::Float as i32, f: value, ..Default::default() }
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Float as i32,
+        f: value,
+        ..Default::default()
+    }
 }
 
 fn attributes(op: &Op) -> Vec<pb::AttributeProto> {
@@ -51,7 +66,11 @@ fn attributes(op: &Op) -> Vec<pb::AttributeProto> {
             ints("dilations", &[1, 1]),
             int("group", 1),
         ],
-        Op::MaxPool(p) => vec![ints("kernel_shape", &p.kernel), ints("strides", &p.stride), ints("pads", &p.pads)],
+        Op::MaxPool(p) => vec![
+            ints("kernel_shape", &p.kernel),
+            ints("strides", &p.stride),
+            ints("pads", &p.pads),
+        ],
         Op::BatchNorm { epsilon } => vec![float("epsilon", *epsilon)],
         Op::Concat => vec![int("axis", 1)],
         Op::Input | Op::Relu | Op::Sigmoid | Op::Add => vec![],
@@ -60,7 +79,13 @@ fn attributes(op: &Op) -> Vec<pb::AttributeProto> {
 
 fn value_info(name: &str, shape: Shape) -> pb::ValueInfoProto {
     use pb::tensor_shape_proto::{dimension::Value, Dimension};
-    let dim = shape.iter().map(|&d| Dimension { value: Some(Value::DimValue(d as i64)), ..Default::default() }).collect();
+    let dim = shape
+        .iter()
+        .map(|&d| Dimension {
+            value: Some(Value::DimValue(d as i64)),
+            ..Default::default()
+        })
+        .collect();
     pb::ValueInfoProto {
         name: name.into(),
         r#type: Some(pb::TypeProto {
@@ -75,7 +100,11 @@ fn value_info(name: &str, shape: Shape) -> pb::ValueInfoProto {
 }
 
 fn node_proto(graph: &Graph, id: usize, node: &Node) -> pb::NodeProto {
-    let mut input: Vec<String> = node.inputs.iter().map(|&i| tensor_name(graph, i).to_string()).collect();
+    let mut input: Vec<String> = node
+        .inputs
+        .iter()
+        .map(|&i| tensor_name(graph, i).to_string())
+        .collect();
     input.extend(node.param_names(graph));
     pb::NodeProto {
         input,
@@ -90,7 +119,10 @@ fn node_proto(graph: &Graph, id: usize, node: &Node) -> pb::NodeProto {
 /// The complete model: opset 17, IR version 8, standard ops only, a static input,
 /// every output declared with its shape, and the configuration as metadata.
 pub fn to_model_proto(graph: &Graph, config: &DetectorConfig) -> pb::ModelProto {
-    let mut g = pb::GraphProto { name: config.profile.clone(), ..Default::default() };
+    let mut g = pb::GraphProto {
+        name: config.profile.clone(),
+        ..Default::default()
+    };
     for (id, node) in graph.nodes.iter().enumerate() {
         if node.op == Op::Input {
             g.input.push(value_info(&node.name, node.shape));
@@ -112,12 +144,18 @@ pub fn to_model_proto(graph: &Graph, config: &DetectorConfig) -> pb::ModelProto 
     }
     pb::ModelProto {
         ir_version: IR_VERSION,
-        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: OPSET }],
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: OPSET,
+        }],
         producer_name: "pixor".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         doc_string: format!("PIXOR ({}) exported by the pixor toolchain", config.profile),
         graph: Some(g),
-        metadata_props: vec![pb::StringStringEntryProto { key: METADATA_KEY.into(), value: config.to_json() }],
+        metadata_props: vec![pb::StringStringEntryProto {
+            key: METADATA_KEY.into(),
+            value: config.to_json(),
+        }],
         ..Default::default()
     }
 }

@@ -12,12 +12,18 @@ pub struct Tensor {
 impl Tensor {
     pub fn zeros(shape: Vec<usize>) -> Self {
         let n = shape.iter().product();
-        Tensor { shape, data: vec![0.0; n] }
+        Tensor {
+            shape,
+            data: vec![0.0; n],
+        }
     }
 
     pub fn filled(shape: Vec<usize>, value: f32) -> Self {
         let n = shape.iter().product();
-        Tensor { shape, data: vec![value; n] }
+        Tensor {
+            shape,
+            data: vec![value; n],
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -120,7 +126,10 @@ pub fn kaiming_normal(shape: Vec<usize>, seed: u64, name: &str) -> Tensor {
     let std = (2.0 / fan_in.max(1) as f64).sqrt();
     let mut rng = stream(seed, name);
     let n = shape.iter().product();
-    Tensor { shape, data: (0..n).map(|_| (rng.next_normal() * std) as f32).collect() }
+    Tensor {
+        shape,
+        data: (0..n).map(|_| (rng.next_normal() * std) as f32).collect(),
+    }
 }
 
 /// Values uniform in [lo, hi), deterministic by seed and name; used to give BatchNorm
@@ -129,7 +138,12 @@ pub fn uniform(shape: Vec<usize>, lo: f32, hi: f32, seed: u64, name: &str) -> Te
     let mut rng = stream(seed, name);
     let n = shape.iter().product();
     let span = (hi - lo) as f64;
-    Tensor { shape, data: (0..n).map(|_| (lo as f64 + span * (1.0 - rng.next_open01())) as f32).collect() }
+    Tensor {
+        shape,
+        data: (0..n)
+            .map(|_| (lo as f64 + span * (1.0 - rng.next_open01())) as f32)
+            .collect(),
+    }
 }
 
 #[cfg(test)]
@@ -144,10 +158,18 @@ mod tests {
         assert_ne!(a, kaiming_normal(vec![64, 32, 3, 3], 7, "y.weight"));
         let n = a.len() as f64;
         let mean = a.data.iter().map(|&v| v as f64).sum::<f64>() / n;
-        let var = a.data.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+        let var = a
+            .data
+            .iter()
+            .map(|&v| (v as f64 - mean).powi(2))
+            .sum::<f64>()
+            / n;
         let expected = 2.0 / (32.0 * 9.0);
         // 18,432 samples: the sample variance is within a few percent of the truth.
-        assert!((var / expected - 1.0).abs() < 0.05, "variance {var} vs {expected}");
+        assert!(
+            (var / expected - 1.0).abs() < 0.05,
+            "variance {var} vs {expected}"
+        );
         assert!(mean.abs() < 0.01);
     }
 

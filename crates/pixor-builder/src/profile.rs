@@ -2,7 +2,10 @@
 
 use std::path::Path;
 
-use pixor_config::{ChannelLayout, CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION};
+use pixor_config::{
+    CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention,
+    FORMAT_VERSION,
+};
 use serde::Deserialize;
 
 use crate::BuildError;
@@ -130,11 +133,19 @@ impl Profile {
                 ),
             });
         }
-        profile.detector_config().validate().map_err(|e| BuildError::Profile {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        profile.validate_architecture().map_err(|reason| BuildError::Profile { path: path.display().to_string(), reason })?;
+        profile
+            .detector_config()
+            .validate()
+            .map_err(|e| BuildError::Profile {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?;
+        profile
+            .validate_architecture()
+            .map_err(|reason| BuildError::Profile {
+                path: path.display().to_string(),
+                reason,
+            })?;
         Ok(profile)
     }
 
@@ -147,7 +158,12 @@ impl Profile {
             }
         };
         match &self.backbone {
-            Backbone::Resnet { stem_channels, units, middle_channels, expansion } => {
+            Backbone::Resnet {
+                stem_channels,
+                units,
+                middle_channels,
+                expansion,
+            } => {
                 positive("backbone.stem_channels", stem_channels)?;
                 positive("backbone.units", units)?;
                 positive("backbone.middle_channels", middle_channels)?;
@@ -155,7 +171,10 @@ impl Profile {
             }
             Backbone::Vgg { stages } => {
                 if stages.len() < 3 {
-                    return Err(format!("backbone.stages: need at least 3 stages, got {}", stages.len()));
+                    return Err(format!(
+                        "backbone.stages: need at least 3 stages, got {}",
+                        stages.len()
+                    ));
                 }
                 for (i, s) in stages.iter().enumerate() {
                     positive(&format!("backbone.stages[{i}]"), s)?;
@@ -163,17 +182,24 @@ impl Profile {
             }
         }
         positive("top_down.lateral_channels", &self.top_down.lateral_channels)?;
-        positive("header.channels", &[self.header.channels, self.header.branch_channels])?;
+        positive(
+            "header.channels",
+            &[self.header.channels, self.header.branch_channels],
+        )?;
         Ok(())
     }
 
     pub fn layout(&self) -> ChannelLayout {
-        let height_slices = pixor_config::axis_cells(self.detector.roi.z, self.detector.resolution.z);
+        let height_slices =
+            pixor_config::axis_cells(self.detector.roi.z, self.detector.resolution.z);
         let out_of_range = match self.detector.out_of_range {
             OutOfRangeSetting::Channels => OutOfRange::Channels,
             OutOfRangeSetting::Drop => OutOfRange::Drop,
         };
-        ChannelLayout { height_slices, out_of_range }
+        ChannelLayout {
+            height_slices,
+            out_of_range,
+        }
     }
 
     /// The metadata the exported model carries. The output stride is the paper's 4
@@ -218,7 +244,11 @@ mod tests {
 
     #[test]
     fn shipped_profiles_parse_with_the_papers_shapes() {
-        let shapes = [("pixor-kitti", [1, 38, 800, 700]), ("pixor-ph-kitti", [1, 36, 800, 700]), ("pixor-tor4d", [1, 38, 400, 1000])];
+        let shapes = [
+            ("pixor-kitti", [1, 38, 800, 700]),
+            ("pixor-ph-kitti", [1, 36, 800, 700]),
+            ("pixor-tor4d", [1, 38, 400, 1000]),
+        ];
         for (name, shape) in shapes {
             let p = Profile::load(&models_dir().join(format!("{name}.toml"))).unwrap();
             assert_eq!(p.detector_config().input_shape, shape, "{name}");
@@ -230,11 +260,23 @@ mod tests {
     fn errors_name_the_file_and_the_field() {
         let path = Path::new("models/broken.toml");
         let text = std::fs::read_to_string(models_dir().join("pixor-kitti.toml")).unwrap();
-        let err = Profile::parse(&text.replace("units = [3, 6, 6, 3]", "units = [3, 6, 6]"), path).unwrap_err().to_string();
+        let err = Profile::parse(
+            &text.replace("units = [3, 6, 6, 3]", "units = [3, 6, 6]"),
+            path,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("models/broken.toml"), "{err}");
-        let err = Profile::parse(&text.replace("xy = 0.1", "xy = -0.1"), path).unwrap_err().to_string();
-        assert!(err.contains("models/broken.toml") && err.contains("resolution.xy"), "{err}");
-        let err = Profile::parse(&format!("{text}\nsurprise = 1\n"), path).unwrap_err().to_string();
+        let err = Profile::parse(&text.replace("xy = 0.1", "xy = -0.1"), path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("models/broken.toml") && err.contains("resolution.xy"),
+            "{err}"
+        );
+        let err = Profile::parse(&format!("{text}\nsurprise = 1\n"), path)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("surprise"), "{err}");
     }
 }

@@ -17,19 +17,46 @@ pub const META_TARGET_STD: &str = "pixor.target_std";
 /// A mismatch between a weights file and the graph.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WeightMismatch {
-    Missing { name: String, expected: Vec<usize> },
-    Unexpected { name: String, shape: Vec<usize> },
-    Shape { name: String, expected: Vec<usize>, found: Vec<usize> },
-    Dtype { name: String, dtype: String },
+    Missing {
+        name: String,
+        expected: Vec<usize>,
+    },
+    Unexpected {
+        name: String,
+        shape: Vec<usize>,
+    },
+    Shape {
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    Dtype {
+        name: String,
+        dtype: String,
+    },
 }
 
 impl std::fmt::Display for WeightMismatch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            WeightMismatch::Missing { name, expected } => write!(f, "missing {name} (the graph needs {expected:?})"),
-            WeightMismatch::Unexpected { name, shape } => write!(f, "unexpected {name} {shape:?} (no such parameter in the graph)"),
-            WeightMismatch::Shape { name, expected, found } => write!(f, "{name}: file has {found:?}, the graph needs {expected:?}"),
-            WeightMismatch::Dtype { name, dtype } => write!(f, "{name}: dtype {dtype} is not supported (F32 or F64)"),
+            WeightMismatch::Missing { name, expected } => {
+                write!(f, "missing {name} (the graph needs {expected:?})")
+            }
+            WeightMismatch::Unexpected { name, shape } => write!(
+                f,
+                "unexpected {name} {shape:?} (no such parameter in the graph)"
+            ),
+            WeightMismatch::Shape {
+                name,
+                expected,
+                found,
+            } => write!(
+                f,
+                "{name}: file has {found:?}, the graph needs {expected:?}"
+            ),
+            WeightMismatch::Dtype { name, dtype } => {
+                write!(f, "{name}: dtype {dtype} is not supported (F32 or F64)")
+            }
         }
     }
 }
@@ -37,17 +64,29 @@ impl std::fmt::Display for WeightMismatch {
 /// The names of the graph's BatchNorm nodes: `<bn>.num_batches_tracked` is PyTorch
 /// training state, accepted and ignored.
 fn batch_norm_names(graph: &Graph) -> HashSet<&str> {
-    graph.nodes.iter().filter(|n| matches!(n.op, Op::BatchNorm { .. })).map(|n| n.name.as_str()).collect()
+    graph
+        .nodes
+        .iter()
+        .filter(|n| matches!(n.op, Op::BatchNorm { .. }))
+        .map(|n| n.name.as_str())
+        .collect()
 }
 
 fn to_f32(view: &TensorView) -> Option<Vec<f32>> {
     let bytes = view.data();
     match view.dtype() {
-        Dtype::F32 => Some(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()),
+        Dtype::F32 => Some(
+            bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+        ),
         Dtype::F64 => Some(
             bytes
                 .chunks_exact(8)
-                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                .map(|c| {
+                    f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
+                })
                 .collect(),
         ),
         _ => None,
@@ -69,25 +108,43 @@ pub fn import(graph: &mut Graph, path: &Path) -> Result<WeightsMetadata, BuildEr
     import_bytes(graph, &bytes, path)
 }
 
-pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<WeightsMetadata, BuildError> {
-    let file_err = |reason: String| BuildError::Weights { path: path.display().to_string(), reason };
-    let st = SafeTensors::deserialize(bytes).map_err(|e| file_err(format!("not a safetensors file: {e}")))?;
+pub fn import_bytes(
+    graph: &mut Graph,
+    bytes: &[u8],
+    path: &Path,
+) -> Result<WeightsMetadata, BuildError> {
+    let file_err = |reason: String| BuildError::Weights {
+        path: path.display().to_string(),
+        reason,
+    };
+    let st = SafeTensors::deserialize(bytes)
+        .map_err(|e| file_err(format!("not a safetensors file: {e}")))?;
     let mut mismatches = Vec::new();
     let mut loaded: BTreeMap<String, Vec<f32>> = BTreeMap::new();
     let batch_norms = batch_norm_names(graph);
-    let is_batch_counter = |name: &str| name.strip_suffix(".num_batches_tracked").is_some_and(|node| batch_norms.contains(node));
+    let is_batch_counter = |name: &str| {
+        name.strip_suffix(".num_batches_tracked")
+            .is_some_and(|node| batch_norms.contains(node))
+    };
     // Present in the file but refused: not reported missing as well.
     let mut refused: HashSet<String> = HashSet::new();
     for (name, view) in st.tensors() {
         let Some(expected) = graph.params.get(&name).map(|t| t.shape.clone()) else {
             if !is_batch_counter(&name) {
-                mismatches.push(WeightMismatch::Unexpected { name, shape: view.shape().to_vec() });
+                mismatches.push(WeightMismatch::Unexpected {
+                    name,
+                    shape: view.shape().to_vec(),
+                });
             }
             continue;
         };
         if view.shape() != expected.as_slice() {
             refused.insert(name.clone());
-            mismatches.push(WeightMismatch::Shape { name, expected, found: view.shape().to_vec() });
+            mismatches.push(WeightMismatch::Shape {
+                name,
+                expected,
+                found: view.shape().to_vec(),
+            });
             continue;
         }
         match to_f32(&view) {
@@ -96,26 +153,41 @@ pub fn import_bytes(graph: &mut Graph, bytes: &[u8], path: &Path) -> Result<Weig
             }
             None => {
                 refused.insert(name.clone());
-                mismatches.push(WeightMismatch::Dtype { name, dtype: format!("{:?}", view.dtype()) });
+                mismatches.push(WeightMismatch::Dtype {
+                    name,
+                    dtype: format!("{:?}", view.dtype()),
+                });
             }
         }
     }
     for (name, t) in graph.params.iter() {
         if !loaded.contains_key(name) && !refused.contains(name) {
-            mismatches.push(WeightMismatch::Missing { name: name.to_string(), expected: t.shape.clone() });
+            mismatches.push(WeightMismatch::Missing {
+                name: name.to_string(),
+                expected: t.shape.clone(),
+            });
         }
     }
     if !mismatches.is_empty() {
-        return Err(BuildError::WeightMismatch { path: path.display().to_string(), mismatches });
+        return Err(BuildError::WeightMismatch {
+            path: path.display().to_string(),
+            mismatches,
+        });
     }
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| file_err(e.to_string()))?;
     let meta = header.metadata().clone().unwrap_or_default();
     let read6 = |key: &str| -> Result<Option<[f32; 6]>, BuildError> {
         meta.get(key)
-            .map(|v| serde_json::from_str::<[f32; 6]>(v).map_err(|e| file_err(format!("metadata {key}: {e}"))))
+            .map(|v| {
+                serde_json::from_str::<[f32; 6]>(v)
+                    .map_err(|e| file_err(format!("metadata {key}: {e}")))
+            })
             .transpose()
     };
-    let metadata = WeightsMetadata { target_mean: read6(META_TARGET_MEAN)?, target_std: read6(META_TARGET_STD)? };
+    let metadata = WeightsMetadata {
+        target_mean: read6(META_TARGET_MEAN)?,
+        target_std: read6(META_TARGET_STD)?,
+    };
     for (name, data) in loaded {
         if let Some(t) = graph.params.get_mut(&name) {
             t.data = data;
@@ -130,19 +202,38 @@ pub fn export(graph: &Graph, path: &Path) -> Result<(), BuildError> {
     let mut blobs: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = graph
         .params
         .iter()
-        .map(|(name, t)| (name.to_string(), t.shape.clone(), Dtype::F32, t.data.iter().flat_map(|v| v.to_le_bytes()).collect()))
+        .map(|(name, t)| {
+            (
+                name.to_string(),
+                t.shape.clone(),
+                Dtype::F32,
+                t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            )
+        })
         .collect();
     for node in &graph.nodes {
         if matches!(node.op, Op::BatchNorm { .. }) {
-            blobs.push((format!("{}.num_batches_tracked", node.name), vec![], Dtype::I64, 0i64.to_le_bytes().to_vec()));
+            blobs.push((
+                format!("{}.num_batches_tracked", node.name),
+                vec![],
+                Dtype::I64,
+                0i64.to_le_bytes().to_vec(),
+            ));
         }
     }
     let views = blobs
         .iter()
-        .map(|(name, shape, dtype, data)| TensorView::new(*dtype, shape.clone(), data).map(|v| (name.clone(), v)))
+        .map(|(name, shape, dtype, data)| {
+            TensorView::new(*dtype, shape.clone(), data).map(|v| (name.clone(), v))
+        })
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })?;
-    let bytes = safetensors::serialize(views, None)
-        .map_err(|e| BuildError::Weights { path: path.display().to_string(), reason: e.to_string() })?;
+        .map_err(|e| BuildError::Weights {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let bytes = safetensors::serialize(views, None).map_err(|e| BuildError::Weights {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
     crate::write_atomically(path, &bytes)
 }

@@ -97,36 +97,53 @@ const MAX_POOL_OUTPUT_OVERFLOW: &[u8] =
 fn onnx_error(bytes: &[u8]) -> String {
     let path = Path::new("fuzz/model.onnx");
     let model = onnx_read::decode(bytes, path).expect("the inlined bytes are an ONNX model");
-    onnx_read::from_model_proto(&model, path).unwrap_err().to_string()
+    onnx_read::from_model_proto(&model, path)
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
 fn an_onnx_concat_whose_channels_overflow_is_an_error() {
     let err = onnx_error(CONCAT_CHANNELS_OVERFLOW);
     // Shape errors of a read model name the file too (they did not at first).
-    assert!(err.starts_with("fuzz/model.onnx: node cat (Concat)") && err.contains("overflow"), "{err}");
+    assert!(
+        err.starts_with("fuzz/model.onnx: node cat (Concat)") && err.contains("overflow"),
+        "{err}"
+    );
 }
 
 #[test]
 fn an_onnx_max_pool_over_usize_max_padded_rows_is_an_error() {
     let err = onnx_error(MAX_POOL_OUTPUT_OVERFLOW);
-    assert_eq!(err, "fuzz/model.onnx: node pool: attribute kernel_shape is required");
+    assert_eq!(
+        err,
+        "fuzz/model.onnx: node pool: attribute kernel_shape is required"
+    );
     let path = Path::new("fuzz/model.onnx");
     let mut model = onnx_read::decode(MAX_POOL_OUTPUT_OVERFLOW, path).unwrap();
     let pool = &mut model.graph.as_mut().unwrap().node[0];
     let mut kernel = pool.attribute[0].clone();
     (kernel.name, kernel.ints) = ("kernel_shape".into(), vec![0, 0]);
     pool.attribute.push(kernel);
-    let err = onnx_read::from_model_proto(&model, path).unwrap_err().to_string();
-    assert!(err.contains("node pool (MaxPool)") && err.contains("does not fit"), "{err}");
+    let err = onnx_read::from_model_proto(&model, path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("node pool (MaxPool)") && err.contains("does not fit"),
+        "{err}"
+    );
 }
 
 /// `fuzz/regressions/profile_toml/<name>`: a profile the fuzz target skipped building.
 fn build_error(name: &str) -> String {
-    let path = pixor_testkit::workspace_root().join("fuzz/regressions/profile_toml").join(name);
+    let path = pixor_testkit::workspace_root()
+        .join("fuzz/regressions/profile_toml")
+        .join(name);
     let profile = Profile::load(&path).expect("the profile itself is valid");
     let started = std::time::Instant::now();
-    let err = pixor_builder::Network::from_profile(&profile, 0).expect_err("the build is refused").to_string();
+    let err = pixor_builder::Network::from_profile(&profile, 0)
+        .expect_err("the build is refused")
+        .to_string();
     // Informational: both inputs were refused in well under a second once capped.
     println!("{name}: refused in {:?}", started.elapsed());
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -137,7 +154,10 @@ fn build_error(name: &str) -> String {
 #[test]
 fn a_profile_whose_stem_needs_360_gb_of_weights_is_refused() {
     let err = build_error("oom_stem_100000_channels.toml");
-    assert!(err.contains("backbone.conv2") && err.contains("parameter values"), "{err}");
+    assert!(
+        err.contains("backbone.conv2") && err.contains("parameter values"),
+        "{err}"
+    );
 }
 
 /// Units [100000, 2, 2, 1]: a million nodes, each added after a linear name lookup.

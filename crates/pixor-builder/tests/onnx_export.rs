@@ -31,8 +31,14 @@ fn export_and_compare(profile_name: &str) {
         assert_eq!(report["checker"], "passed");
         assert_eq!(report["ir_version"], 8);
         assert_eq!(report["opset"]["ai.onnx"], 17);
-        assert_eq!(report["outputs"]["cls"], serde_json::json!([1, 1, h / 4, w / 4]));
-        assert_eq!(report["outputs"]["reg"], serde_json::json!([1, 6, h / 4, w / 4]));
+        assert_eq!(
+            report["outputs"]["cls"],
+            serde_json::json!([1, 1, h / 4, w / 4])
+        );
+        assert_eq!(
+            report["outputs"]["reg"],
+            serde_json::json!([1, 6, h / 4, w / 4])
+        );
     }
 }
 
@@ -55,7 +61,11 @@ fn tor4d_profile_exports_and_runtimes_agree() {
 fn metadata_carries_the_whole_configuration() {
     let net = Network::from_profile(&profile("pixor-ph-kitti"), 0).unwrap();
     let model = onnx_read::decode(&net.onnx_bytes(), "m.onnx".as_ref()).unwrap();
-    let entry = model.metadata_props.iter().find(|p| p.key == METADATA_KEY).unwrap();
+    let entry = model
+        .metadata_props
+        .iter()
+        .find(|p| p.key == METADATA_KEY)
+        .unwrap();
     let v: serde_json::Value = serde_json::from_str(&entry.value).unwrap();
     assert_eq!(v["profile"], "pixor-ph-kitti");
     assert_eq!(v["roi"]["x"], serde_json::json!([0.0, 70.0]));
@@ -66,7 +76,13 @@ fn metadata_carries_the_whole_configuration() {
     assert_eq!(v["output_stride"], 4);
     assert_eq!(v["cell_anchor"], "corner");
     assert_eq!(v["target_std"][4], 0.09);
-    for key in ["yaw_convention", "score_threshold", "nms_iou", "pre_nms_top_k", "input_shape"] {
+    for key in [
+        "yaw_convention",
+        "score_threshold",
+        "nms_iou",
+        "pre_nms_top_k",
+        "input_shape",
+    ] {
         assert!(!v[key].is_null(), "{key}");
     }
 }
@@ -76,7 +92,11 @@ fn header_variants_have_close_parameter_counts_and_run() {
     use pixor_builder::profile::HeaderVariant;
     let dir = tempfile::tempdir().unwrap();
     let mut counts = Vec::new();
-    for variant in [HeaderVariant::FullyShared, HeaderVariant::PartiallyShared, HeaderVariant::NonSharing] {
+    for variant in [
+        HeaderVariant::FullyShared,
+        HeaderVariant::PartiallyShared,
+        HeaderVariant::NonSharing,
+    ] {
         let mut p = small_paper_profile();
         p.header.variant = variant;
         let mut net = Network::from_profile(&p, 1).unwrap();
@@ -89,7 +109,10 @@ fn header_variants_have_close_parameter_counts_and_run() {
             assert_eq!(report["ok"], true, "{variant:?}: {report:#}");
         }
     }
-    let (lo, hi) = (counts.iter().cloned().fold(f64::MAX, f64::min), counts.iter().cloned().fold(0.0, f64::max));
+    let (lo, hi) = (
+        counts.iter().cloned().fold(f64::MAX, f64::min),
+        counts.iter().cloned().fold(0.0, f64::max),
+    );
     // The paper compares the variants at similar size; ours differ by under 2%.
     assert!(hi / lo < 1.02, "{counts:?}");
 }

@@ -30,7 +30,11 @@ fn reference_state_dict() -> Vec<(String, Vec<usize>)> {
         .map(|l| {
             let (name, shape) = l.split_once('\t').unwrap();
             let dims = shape.trim_matches(|c| c == '[' || c == ']');
-            let shape = dims.split(',').filter(|d| !d.trim().is_empty()).map(|d| d.trim().parse().unwrap()).collect();
+            let shape = dims
+                .split(',')
+                .filter(|d| !d.trim().is_empty())
+                .map(|d| d.trim().parse().unwrap())
+                .collect();
             (name.to_string(), shape)
         })
         .collect()
@@ -40,13 +44,23 @@ fn reference_state_dict() -> Vec<(String, Vec<usize>)> {
 fn graph_has_exactly_the_reference_names_and_shapes() {
     let reference = reference_state_dict();
     assert_eq!(reference.len(), PH_KEYS);
-    let expected: BTreeMap<String, Vec<usize>> =
-        reference.into_iter().filter(|(n, _)| !n.ends_with(".num_batches_tracked")).collect();
+    let expected: BTreeMap<String, Vec<usize>> = reference
+        .into_iter()
+        .filter(|(n, _)| !n.ends_with(".num_batches_tracked"))
+        .collect();
     let net = ph_network();
-    let ours: BTreeMap<String, Vec<usize>> = net.graph.params.iter().map(|(n, t)| (n.to_string(), t.shape.clone())).collect();
+    let ours: BTreeMap<String, Vec<usize>> = net
+        .graph
+        .params
+        .iter()
+        .map(|(n, t)| (n.to_string(), t.shape.clone()))
+        .collect();
     let missing: Vec<_> = expected.keys().filter(|k| !ours.contains_key(*k)).collect();
     let extra: Vec<_> = ours.keys().filter(|k| !expected.contains_key(*k)).collect();
-    assert!(missing.is_empty() && extra.is_empty(), "missing {missing:?}, extra {extra:?}");
+    assert!(
+        missing.is_empty() && extra.is_empty(),
+        "missing {missing:?}, extra {extra:?}"
+    );
     for (name, shape) in &expected {
         assert_eq!(&ours[name], shape, "{name}");
     }
@@ -61,7 +75,10 @@ fn parameter_count_is_the_reference_count() {
 
 /// A safetensors state dict with every reference key, values from a simple LCG;
 /// `edit` may rename, drop or reshape entries first.
-fn state_dict_file(dir: &Path, edit: impl Fn(&mut Vec<(String, Vec<usize>)>)) -> (PathBuf, BTreeMap<String, Vec<f32>>) {
+fn state_dict_file(
+    dir: &Path,
+    edit: impl Fn(&mut Vec<(String, Vec<usize>)>),
+) -> (PathBuf, BTreeMap<String, Vec<f32>>) {
     let mut entries = reference_state_dict();
     edit(&mut entries);
     let mut state = 12345u64;
@@ -69,21 +86,36 @@ fn state_dict_file(dir: &Path, edit: impl Fn(&mut Vec<(String, Vec<usize>)>)) ->
     let mut values = BTreeMap::new();
     for (name, shape) in &entries {
         if name.ends_with(".num_batches_tracked") {
-            blobs.push((name.clone(), shape.clone(), Dtype::I64, 123i64.to_le_bytes().to_vec()));
+            blobs.push((
+                name.clone(),
+                shape.clone(),
+                Dtype::I64,
+                123i64.to_le_bytes().to_vec(),
+            ));
             continue;
         }
         let n: usize = shape.iter().product();
         let data: Vec<f32> = (0..n)
             .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((state >> 40) as f32 / (1u64 << 24) as f32) + if is_running_stat(name) { 0.5 } else { -0.5 }
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((state >> 40) as f32 / (1u64 << 24) as f32)
+                    + if is_running_stat(name) { 0.5 } else { -0.5 }
             })
             .collect();
-        blobs.push((name.clone(), shape.clone(), Dtype::F32, data.iter().flat_map(|v| v.to_le_bytes()).collect()));
+        blobs.push((
+            name.clone(),
+            shape.clone(),
+            Dtype::F32,
+            data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ));
         values.insert(name.clone(), data);
     }
-    let views: Vec<(String, TensorView)> =
-        blobs.iter().map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap())).collect();
+    let views: Vec<(String, TensorView)> = blobs
+        .iter()
+        .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap()))
+        .collect();
     let path = dir.join("state_dict.safetensors");
     std::fs::write(&path, safetensors::serialize(views, None).unwrap()).unwrap();
     (path, values)
@@ -105,10 +137,16 @@ fn a_full_state_dict_imports_with_no_renaming() {
 fn mismatched_state_dicts_are_refused_naming_each_tensor() {
     let dir = tempfile::tempdir().unwrap();
     let (path, _) = state_dict_file(dir.path(), |e| {
-        let renamed = e.iter().position(|(n, _)| n == "header.clshead.weight").unwrap();
+        let renamed = e
+            .iter()
+            .position(|(n, _)| n == "header.clshead.weight")
+            .unwrap();
         e[renamed].0 = "header.cls_head.weight".into();
         e.retain(|(n, _)| n != "backbone.block3.2.bn2.running_var");
-        let reshaped = e.iter().position(|(n, _)| n == "backbone.latlayer1.weight").unwrap();
+        let reshaped = e
+            .iter()
+            .position(|(n, _)| n == "backbone.latlayer1.weight")
+            .unwrap();
         e[reshaped].1 = vec![192, 384, 1, 1];
     });
     let mut net = ph_network();
@@ -140,8 +178,15 @@ fn exported_weights_import_back_and_carry_batch_counters() {
     names.sort();
     let mut reference: Vec<String> = reference_state_dict().into_iter().map(|(n, _)| n).collect();
     reference.sort();
-    assert_eq!(names, reference, "the export is a complete PyTorch state dict");
-    let mut fresh = Network::from_profile(&Profile::load(&models().join("pixor-ph-kitti.toml")).unwrap(), 99).unwrap();
+    assert_eq!(
+        names, reference,
+        "the export is a complete PyTorch state dict"
+    );
+    let mut fresh = Network::from_profile(
+        &Profile::load(&models().join("pixor-ph-kitti.toml")).unwrap(),
+        99,
+    )
+    .unwrap();
     assert_ne!(fresh.graph.params, net.graph.params);
     fresh.import_weights(&path).unwrap();
     assert_eq!(fresh.graph.params, net.graph.params);

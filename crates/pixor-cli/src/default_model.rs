@@ -15,7 +15,10 @@ pub const NAME: &str = "models/pixor-sim.onnx (built in)";
 pub const BYTES: &[u8] = include_bytes!("../../../models/pixor-sim.onnx");
 
 /// The model of a command's `--model PATH`, or the built-in one when it was left out.
-pub fn load_detector(model: Option<&Path>, options: &DetectorOptions) -> Result<Detector, RuntimeError> {
+pub fn load_detector(
+    model: Option<&Path>,
+    options: &DetectorOptions,
+) -> Result<Detector, RuntimeError> {
     match model {
         Some(path) => Detector::load(path, options),
         None => Detector::from_bytes(BYTES, Path::new(NAME), options),

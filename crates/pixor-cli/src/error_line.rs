@@ -21,7 +21,13 @@ pub fn one_line(error: &anyhow::Error) -> String {
 
 fn escape_controls(text: &str) -> String {
     text.chars()
-        .map(|c| if c.is_control() { c.escape_debug().to_string() } else { c.to_string() })
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().to_string()
+            } else {
+                c.to_string()
+            }
+        })
         .collect()
 }
 
@@ -33,9 +39,16 @@ mod tests {
     #[test]
     fn causes_join_once_and_newlines_are_escaped() {
         let inner = anyhow::anyhow!("unknown variant `c\nter`, expected `center`");
-        let err = Err::<(), _>(inner).context("profile.toml: invalid profile").unwrap_err();
-        assert_eq!(one_line(&err), "profile.toml: invalid profile: unknown variant `c\\nter`, expected `center`");
-        let repeated = Err::<(), _>(anyhow::anyhow!("disk full")).context("out.json: disk full").unwrap_err();
+        let err = Err::<(), _>(inner)
+            .context("profile.toml: invalid profile")
+            .unwrap_err();
+        assert_eq!(
+            one_line(&err),
+            "profile.toml: invalid profile: unknown variant `c\\nter`, expected `center`"
+        );
+        let repeated = Err::<(), _>(anyhow::anyhow!("disk full"))
+            .context("out.json: disk full")
+            .unwrap_err();
         assert_eq!(one_line(&repeated), "out.json: disk full");
         let tab = anyhow::anyhow!("a\tb\u{1b}c");
         assert_eq!(one_line(&tab), "a\\tb\\u{1b}c");

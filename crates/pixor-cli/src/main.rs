@@ -14,7 +14,11 @@ use clap::{Parser, Subcommand};
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[derive(Parser)]
-#[command(name = "pixor", version, about = "PIXOR BEV LiDAR detector toolchain: export, inspect, detect")]
+#[command(
+    name = "pixor",
+    version,
+    about = "PIXOR BEV LiDAR detector toolchain: export, inspect, detect"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -11,14 +11,22 @@ use std::os::unix::fs::MetadataExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 
-use batch_support::{clean_outputs, copy_frames, detect_args, outputs, pixor, subset, Pause, Running};
+use batch_support::{
+    clean_outputs, copy_frames, detect_args, outputs, pixor, subset, Pause, Running,
+};
 
 /// The summary's line for one failure: it starts so, names the file, and gives the reason once.
 fn assert_failure_line(stderr: &str, file: &Path, reason: &str) {
     let file = file.display().to_string();
-    let line = stderr.lines().find(|l| l.starts_with("pixor: failed: ") && l.contains(&file));
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("pixor: failed: ") && l.contains(&file));
     let line = line.unwrap_or_else(|| panic!("no summary line names {file}:\n{stderr}"));
-    assert_eq!(line.matches(reason).count(), 1, "{reason:?} not in {line:?} once");
+    assert_eq!(
+        line.matches(reason).count(),
+        1,
+        "{reason:?} not in {line:?} once"
+    );
 }
 
 fn assert_no_panic(stderr: &str) {
@@ -26,7 +34,10 @@ fn assert_no_panic(stderr: &str) {
 }
 
 fn names(frames: &[PathBuf]) -> Vec<String> {
-    frames.iter().map(|f| f.file_stem().unwrap().to_string_lossy().into_owned()).collect()
+    frames
+        .iter()
+        .map(|f| f.file_stem().unwrap().to_string_lossy().into_owned())
+        .collect()
 }
 
 fn is_root() -> bool {
@@ -47,14 +58,19 @@ fn unreadable_inputs_fail_alone_and_the_good_frames_complete() {
     let locked = input.join("locked.bin");
     if !is_root() {
         std::fs::copy(&good[0], &locked).unwrap();
-        std::fs::set_permissions(&locked, std::os::unix::fs::PermissionsExt::from_mode(0o000)).unwrap();
+        std::fs::set_permissions(&locked, std::os::unix::fs::PermissionsExt::from_mode(0o000))
+            .unwrap();
     }
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let missing = dir.path().join("missing.bin");
     let out = dir.path().join("out");
 
-    let o = pixor(&detect_args(&out, &[input, empty.clone(), missing.clone()], &[]));
+    let o = pixor(&detect_args(
+        &out,
+        &[input, empty.clone(), missing.clone()],
+        &[],
+    ));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
@@ -68,8 +84,17 @@ fn unreadable_inputs_fail_alone_and_the_good_frames_complete() {
         assert_failure_line(&stderr, &locked, "Permission denied");
         7
     };
-    assert!(stderr.contains(&format!("pixor: {} of {frames} frame(s) failed", frames - 3)), "{stderr}");
-    assert!(stderr.contains("pixor: 1 input(s) gave no frames"), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "pixor: {} of {frames} frame(s) failed",
+            frames - 3
+        )),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("pixor: 1 input(s) gave no frames"),
+        "{stderr}"
+    );
     assert_eq!(outputs(&out), clean);
 }
 
@@ -86,7 +111,10 @@ fn inputs_with_no_frame_at_all_are_a_one_line_error() {
     assert!(!o.status.success());
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     for folder in [&empty, &other] {
-        assert!(stderr.contains(&format!("{}: no .bin files", folder.display())), "{stderr}");
+        assert!(
+            stderr.contains(&format!("{}: no .bin files", folder.display())),
+            "{stderr}"
+        );
     }
     assert!(!out.exists(), "nothing to do, nothing created");
 }
@@ -109,7 +137,13 @@ impl HeldBatch {
         let batch = copy_frames(&dir.path().join("batch"), n);
         let paused_bytes = std::fs::read(&batch[2]).unwrap();
         std::fs::remove_file(&batch[2]).unwrap();
-        HeldBatch { dir, frames, batch, clean, paused_bytes }
+        HeldBatch {
+            dir,
+            frames,
+            batch,
+            clean,
+            paused_bytes,
+        }
     }
 
     fn out(&self) -> PathBuf {
@@ -137,7 +171,10 @@ fn a_file_that_vanishes_mid_run_fails_alone() {
     assert_failure_line(&stderr, &b.batch[3], "No such file");
     assert!(stderr.contains("pixor: 1 of 5 frame(s) failed"), "{stderr}");
     let n = names(&b.frames);
-    assert_eq!(outputs(&b.out()), subset(&b.clean, &[&n[0], &n[1], &n[2], &n[4]]));
+    assert_eq!(
+        outputs(&b.out()),
+        subset(&b.clean, &[&n[0], &n[1], &n[2], &n[4]])
+    );
 }
 
 #[test]
@@ -157,7 +194,10 @@ fn an_output_folder_that_goes_away_fails_its_frames_and_a_rerun_finishes() {
         assert_failure_line(
             &stderr,
             input,
-            &format!("{}: Not a directory", out.join(format!("{frame}.json")).display()),
+            &format!(
+                "{}: Not a directory",
+                out.join(format!("{frame}.json")).display()
+            ),
         );
     }
     assert!(stderr.contains("pixor: 3 of 5 frame(s) failed"), "{stderr}");
@@ -170,7 +210,11 @@ fn an_output_folder_that_goes_away_fails_its_frames_and_a_rerun_finishes() {
     let o = pixor(&detect_args(&out, &b.frames, &["--skip-existing"]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(outputs(&out), b.clean);
-    assert_eq!(std::fs::metadata(&first).unwrap().ino(), inode, "a finished frame was redone");
+    assert_eq!(
+        std::fs::metadata(&first).unwrap().ino(),
+        inode,
+        "a finished frame was redone"
+    );
 }
 
 /// A stop signal while the third of eight frames is read: that frame finishes, the batch
@@ -184,10 +228,15 @@ fn a_stop_signal_ends_the_batch_after_the_current_frame(signal: libc::c_int) {
     let (status, stderr) = running.finish();
     assert_no_panic(&stderr);
     assert_eq!(status.code(), Some(130), "{stderr}");
-    let line = stderr.lines().find(|l| l.starts_with("pixor: interrupted after 3 of 8 frame(s); not done: "));
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("pixor: interrupted after 3 of 8 frame(s); not done: "));
     let line = line.unwrap_or_else(|| panic!("no interrupt summary:\n{stderr}"));
     for undone in &b.batch[3..] {
-        assert!(line.contains(&undone.display().to_string()), "{undone:?} not in {line:?}");
+        assert!(
+            line.contains(&undone.display().to_string()),
+            "{undone:?} not in {line:?}"
+        );
     }
     let n = names(&b.frames);
     assert_eq!(outputs(&b.out()), subset(&b.clean, &[&n[0], &n[1], &n[2]]));
@@ -219,7 +268,10 @@ fn a_second_ctrl_c_stops_at_once_leaving_only_complete_outputs() {
     assert_no_panic(&stderr);
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert_eq!(status.signal(), None, "exited by itself, not killed");
-    assert!(stderr.contains("pixor: interrupted again: stopped now"), "{stderr}");
+    assert!(
+        stderr.contains("pixor: interrupted again: stopped now"),
+        "{stderr}"
+    );
     let n = names(&b.frames);
     assert_eq!(outputs(&b.out()), subset(&b.clean, &[&n[0], &n[1]]));
 }

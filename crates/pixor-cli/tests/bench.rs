@@ -86,7 +86,18 @@ fn both_backends_side_by_side_with_ratio_and_json() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("bench.json");
     let bin = frame("000002");
-    let o = bench(&["--ort-lib", ort.to_str().unwrap(), "--runs", "3", "--warmup", "1"], Some(&json), &[&bin]);
+    let o = bench(
+        &[
+            "--ort-lib",
+            ort.to_str().unwrap(),
+            "--runs",
+            "3",
+            "--warmup",
+            "1",
+        ],
+        Some(&json),
+        &[&bin],
+    );
     let out = stdout(&o);
     let header = out
         .lines()
@@ -130,7 +141,11 @@ fn tract_alone_counts_runs_times_frames_and_needs_no_onnxruntime() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("out.json");
     let (a, b) = (frame("000000"), frame("000001"));
-    let o = bench(&["--backend", "tract", "--threads", "2", "--runs", "2"], Some(&json), &[&a, &b]);
+    let o = bench(
+        &["--backend", "tract", "--threads", "2", "--runs", "2"],
+        Some(&json),
+        &[&a, &b],
+    );
     let out = stdout(&o);
     for line in stage_lines(&out) {
         assert_eq!(line.matches('[').count(), 1, "{line}");

@@ -7,7 +7,10 @@ use std::process::{Command, Output};
 use pixor_builder::{onnx_write, Network, Profile};
 
 fn pixor<S: AsRef<OsStr>>(args: &[S]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pixor")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_pixor"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn one_line_error(o: &Output, needles: &[&str]) {
@@ -32,12 +35,22 @@ fn a_model_whose_input_disagrees_with_its_config_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let net = small_paper_network();
     // A valid configuration, but for the full 800 × 700 grid the graph was not built for.
-    let full = Profile::load(&pixor_testkit::workspace_root().join("models/pixor-kitti.toml")).unwrap().detector_config();
+    let full = Profile::load(&pixor_testkit::workspace_root().join("models/pixor-kitti.toml"))
+        .unwrap()
+        .detector_config();
     let model = dir.path().join("mismatch.onnx");
     std::fs::write(&model, onnx_write::to_bytes(&net.graph, &full)).unwrap();
     let bin = pixor_testkit::kitti_dir().join("velodyne/000001.bin");
-    let o = pixor(&[OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), bin.as_os_str()]);
-    one_line_error(&o, &["mismatch.onnx", "[1, 38, 128, 128]", "[1, 38, 800, 700]"]);
+    let o = pixor(&[
+        OsStr::new("detect"),
+        "--model".as_ref(),
+        model.as_os_str(),
+        bin.as_os_str(),
+    ]);
+    one_line_error(
+        &o,
+        &["mismatch.onnx", "[1, 38, 128, 128]", "[1, 38, 800, 700]"],
+    );
 }
 
 #[test]
@@ -47,8 +60,13 @@ fn missing_and_malformed_calibration_name_the_calib_file() {
     small_paper_network().write_onnx(&model).unwrap();
     let calib_dir = dir.path().join("calib");
     std::fs::create_dir(&calib_dir).unwrap();
-    let real = std::fs::read_to_string(pixor_testkit::kitti_dir().join("calib/000001.txt")).unwrap();
-    let broken: String = real.lines().filter(|l| !l.starts_with("Tr_velo_to_cam")).map(|l| format!("{l}\n")).collect();
+    let real =
+        std::fs::read_to_string(pixor_testkit::kitti_dir().join("calib/000001.txt")).unwrap();
+    let broken: String = real
+        .lines()
+        .filter(|l| !l.starts_with("Tr_velo_to_cam"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     std::fs::write(calib_dir.join("000001.txt"), broken).unwrap();
     let kitti = pixor_testkit::kitti_dir();
     let out = dir.path().join("out");
@@ -67,7 +85,15 @@ fn missing_and_malformed_calibration_name_the_calib_file() {
     ]);
     let malformed = calib_dir.join("000001.txt");
     let missing = calib_dir.join("000002.txt");
-    one_line_error(&o, &[&malformed.display().to_string(), "Tr_velo_to_cam", &missing.display().to_string(), "2 of 2 frame(s) failed"]);
+    one_line_error(
+        &o,
+        &[
+            &malformed.display().to_string(),
+            "Tr_velo_to_cam",
+            &missing.display().to_string(),
+            "2 of 2 frame(s) failed",
+        ],
+    );
     assert!(!Path::new(&out.join("000001.txt")).exists());
 }
 
@@ -83,24 +109,47 @@ fn a_mistyped_kernel_override_is_refused_in_one_line_naming_the_variable() {
     let model = dir.path().join("small.onnx");
     small_paper_network().write_onnx(&model).unwrap();
     let bin = pixor_testkit::kitti_dir().join("velodyne/000001.bin");
-    for (variable, typo, accepted) in [("PIXOR_VOXELIZE_SIMD", "sse41", "sse4.1, none"), ("PIXOR_DIRECT_CONV", "off", "0 to turn")] {
+    for (variable, typo, accepted) in [
+        ("PIXOR_VOXELIZE_SIMD", "sse41", "sse4.1, none"),
+        ("PIXOR_DIRECT_CONV", "off", "0 to turn"),
+    ] {
         let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
             .env(variable, typo)
-            .args([OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), "--out".as_ref(), dir.path().join("out").as_os_str(), bin.as_os_str()])
+            .args([
+                OsStr::new("detect"),
+                "--model".as_ref(),
+                model.as_os_str(),
+                "--out".as_ref(),
+                dir.path().join("out").as_os_str(),
+                bin.as_os_str(),
+            ])
             .output()
             .unwrap();
         one_line_error(&o, &[&format!("{variable}=\"{typo}\""), accepted]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-        assert!(!dir.path().join("out/000001.json").exists(), "{variable}={typo}: detect wrote output anyway");
+        assert!(
+            !dir.path().join("out/000001.json").exists(),
+            "{variable}={typo}: detect wrote output anyway"
+        );
     }
     // The values it takes still run.
     let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
         .env("PIXOR_VOXELIZE_SIMD", "sse4.1")
         .env("PIXOR_DIRECT_CONV", "1")
-        .args([OsStr::new("detect"), "--model".as_ref(), model.as_os_str(), "--out".as_ref(), dir.path().join("out").as_os_str(), bin.as_os_str()])
+        .args([
+            OsStr::new("detect"),
+            "--model".as_ref(),
+            model.as_os_str(),
+            "--out".as_ref(),
+            dir.path().join("out").as_os_str(),
+            bin.as_os_str(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(dir.path().join("out/000001.json").exists(), "the documented values: detect wrote no output");
+    assert!(
+        dir.path().join("out/000001.json").exists(),
+        "the documented values: detect wrote no output"
+    );
 }

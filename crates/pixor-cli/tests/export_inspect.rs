@@ -4,11 +4,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn pixor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pixor")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_pixor"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn model_config(name: &str) -> String {
-    pixor_testkit::workspace_root().join("models").join(name).display().to_string()
+    pixor_testkit::workspace_root()
+        .join("models")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 fn path_str(p: &Path) -> &str {
@@ -23,14 +30,28 @@ fn stderr(o: &Output) -> String {
 fn export_then_inspect_reports_the_reference_parameter_count() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ph.onnx");
-    let o = pixor(&["export", "--config", &model_config("pixor-ph-kitti.toml"), "--out", path_str(&out), "--seed", "3"]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        &model_config("pixor-ph-kitti.toml"),
+        "--out",
+        path_str(&out),
+        "--seed",
+        "3",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = pixor(&["inspect", path_str(&out), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["parameters"], 2_134_667);
-    assert_eq!(report["input"], serde_json::json!(["bev", [1, 36, 800, 700]]));
-    assert_eq!(report["outputs"], serde_json::json!([["cls", [1, 1, 200, 175]], ["reg", [1, 6, 200, 175]]]));
+    assert_eq!(
+        report["input"],
+        serde_json::json!(["bev", [1, 36, 800, 700]])
+    );
+    assert_eq!(
+        report["outputs"],
+        serde_json::json!([["cls", [1, 1, 200, 175]], ["reg", [1, 6, 200, 175]]])
+    );
     assert_eq!(report["config"]["profile"], "pixor-ph-kitti");
     let text = pixor(&["inspect", path_str(&out)]);
     assert!(String::from_utf8_lossy(&text.stdout).contains("2,134,667 trainable"));
@@ -40,10 +61,22 @@ fn export_then_inspect_reports_the_reference_parameter_count() {
 fn fold_bn_export_removes_batch_norms() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("folded.onnx");
-    let o = pixor(&["export", "--config", &model_config("pixor-kitti.toml"), "--out", path_str(&out), "--fold-bn"]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        &model_config("pixor-kitti.toml"),
+        "--out",
+        path_str(&out),
+        "--fold-bn",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value = serde_json::from_slice(&pixor(&["inspect", path_str(&out), "--json"]).stdout).unwrap();
-    assert!(report["op_counts"].get("BatchNormalization").is_none(), "{}", report["op_counts"]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&pixor(&["inspect", path_str(&out), "--json"]).stdout).unwrap();
+    assert!(
+        report["op_counts"].get("BatchNormalization").is_none(),
+        "{}",
+        report["op_counts"]
+    );
     assert!(report["op_counts"]["Conv"].as_u64().unwrap() > 50);
 }
 
@@ -63,14 +96,37 @@ fn a_failed_export_leaves_no_file_behind() {
     let out = dir.path().join("m.onnx");
     let bad_weights = dir.path().join("w.safetensors");
     std::fs::write(&bad_weights, b"definitely not safetensors").unwrap();
-    let o = pixor(&["export", "--config", &model_config("pixor-kitti.toml"), "--out", path_str(&out), "--weights", path_str(&bad_weights)]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        &model_config("pixor-kitti.toml"),
+        "--out",
+        path_str(&out),
+        "--weights",
+        path_str(&bad_weights),
+    ]);
     assert_one_line_failure(&o, &["w.safetensors", "not a safetensors file"]);
-    let left: Vec<PathBuf> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().path()).collect();
+    let left: Vec<PathBuf> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     assert_eq!(left, vec![bad_weights], "nothing but the input remains");
 
-    let o = pixor(&["export", "--config", "no/such.toml", "--out", path_str(&out)]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        "no/such.toml",
+        "--out",
+        path_str(&out),
+    ]);
     assert_one_line_failure(&o, &["no/such.toml", "No such file"]);
-    let o = pixor(&["export", "--config", &model_config("pixor-kitti.toml"), "--out", "/nonexistent-dir/m.onnx"]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        &model_config("pixor-kitti.toml"),
+        "--out",
+        "/nonexistent-dir/m.onnx",
+    ]);
     assert_one_line_failure(&o, &["/nonexistent-dir/m.onnx"]);
 }
 
@@ -79,7 +135,10 @@ fn inspect_refuses_a_model_without_pixor_config() {
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("junk.onnx");
     std::fs::write(&junk, [0x08, 0x08]).unwrap(); // a valid ModelProto with only ir_version
-    assert_one_line_failure(&pixor(&["inspect", path_str(&junk)]), &["junk.onnx", "pixor.config"]);
+    assert_one_line_failure(
+        &pixor(&["inspect", path_str(&junk)]),
+        &["junk.onnx", "pixor.config"],
+    );
 }
 
 /// Found by the `profile_toml` fuzz target: a string value holding a newline (a TOML
@@ -89,8 +148,18 @@ fn an_error_quoting_a_newline_from_the_file_stays_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let profile = dir.path().join("anchor.toml");
     let text = std::fs::read_to_string(model_config("pixor-kitti.toml")).unwrap();
-    std::fs::write(&profile, text.replace("cell_anchor = \"center\"", "cell_anchor = \"c\\nter\"")).unwrap();
+    std::fs::write(
+        &profile,
+        text.replace("cell_anchor = \"center\"", "cell_anchor = \"c\\nter\""),
+    )
+    .unwrap();
     let out = dir.path().join("m.onnx");
-    let o = pixor(&["export", "--config", path_str(&profile), "--out", path_str(&out)]);
+    let o = pixor(&[
+        "export",
+        "--config",
+        path_str(&profile),
+        "--out",
+        path_str(&out),
+    ]);
     assert_one_line_failure(&o, &["anchor.toml", "c\\nter"]);
 }

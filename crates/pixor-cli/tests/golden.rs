@@ -21,7 +21,9 @@ const WEIGHT_SEED: u64 = 7;
 const BN_SEED: u64 = 8;
 
 fn golden(name: &str) -> PathBuf {
-    pixor_testkit::workspace_root().join("tests/golden").join(name)
+    pixor_testkit::workspace_root()
+        .join("tests/golden")
+        .join(name)
 }
 
 struct Bundle {
@@ -32,7 +34,11 @@ struct Bundle {
 
 fn bundle() -> Bundle {
     let mut npz = NpzReader::new(File::open(golden("pixor-tiny.npz")).unwrap()).unwrap();
-    Bundle { bev: npz.by_name("bev").unwrap(), cls: npz.by_name("cls").unwrap(), reg: npz.by_name("reg").unwrap() }
+    Bundle {
+        bev: npz.by_name("bev").unwrap(),
+        cls: npz.by_name("cls").unwrap(),
+        reg: npz.by_name("reg").unwrap(),
+    }
 }
 
 fn run_tract(model_bytes: &[u8], bev: &tract_ndarray::ArrayD<f32>) -> (Vec<f32>, Vec<f32>) {
@@ -46,8 +52,15 @@ fn assert_close(name: &str, ours: &[f32], reference: &tract_ndarray::ArrayD<f32>
     let reference = reference.as_slice().unwrap();
     assert_eq!(ours.len(), reference.len(), "{name}");
     let scale = reference.iter().map(|v| v.abs()).fold(0f32, f32::max);
-    let diff = ours.iter().zip(reference).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-    assert!(diff <= ATOL + RTOL * scale, "{name}: max |tract - onnxruntime| {diff} at scale {scale}");
+    let diff = ours
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        diff <= ATOL + RTOL * scale,
+        "{name}: max |tract - onnxruntime| {diff} at scale {scale}"
+    );
 }
 
 #[test]

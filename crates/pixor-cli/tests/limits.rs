@@ -34,19 +34,35 @@ struct Measured {
 
 impl Measured {
     fn assert_clean(&self, context: &str) {
-        assert_eq!(self.signal, None, "{context}: killed by a signal; stderr:\n{}", self.stderr);
-        assert!(!self.stderr.contains("panicked"), "{context}: a panic:\n{}", self.stderr);
+        assert_eq!(
+            self.signal, None,
+            "{context}: killed by a signal; stderr:\n{}",
+            self.stderr
+        );
+        assert!(
+            !self.stderr.contains("panicked"),
+            "{context}: a panic:\n{}",
+            self.stderr
+        );
     }
 
     /// A failure whose stderr has a line naming `file` and every one of `reasons`.
     fn assert_one_line_error(&self, context: &str, file: &Path, reasons: &[&str]) {
         self.assert_clean(context);
-        assert!(!self.success, "{context}: exited 0; stderr:\n{}", self.stderr);
+        assert!(
+            !self.success,
+            "{context}: exited 0; stderr:\n{}",
+            self.stderr
+        );
         let file = file.display().to_string();
         let line = self.stderr.lines().find(|l| l.contains(&file));
-        let line = line.unwrap_or_else(|| panic!("{context}: no line names {file}:\n{}", self.stderr));
+        let line =
+            line.unwrap_or_else(|| panic!("{context}: no line names {file}:\n{}", self.stderr));
         for reason in reasons {
-            assert!(line.contains(reason), "{context}: {reason:?} not in {line:?}");
+            assert!(
+                line.contains(reason),
+                "{context}: {reason:?} not in {line:?}"
+            );
         }
     }
 }
@@ -63,7 +79,10 @@ fn pixor<S: AsRef<OsStr>>(dir: &Path, args: &[S]) -> Measured {
     // SAFETY: setrlimit is async-signal-safe and touches no state of the parent.
     unsafe {
         command.pre_exec(|| {
-            let limit = libc::rlimit { rlim_cur: ADDRESS_SPACE_LIMIT, rlim_max: ADDRESS_SPACE_LIMIT };
+            let limit = libc::rlimit {
+                rlim_cur: ADDRESS_SPACE_LIMIT,
+                rlim_max: ADDRESS_SPACE_LIMIT,
+            };
             if libc::setrlimit(libc::RLIMIT_AS, &limit) == 0 {
                 Ok(())
             } else {
@@ -147,7 +166,11 @@ fn ten_million_points_are_detected_in_bounded_memory() {
     let mut bytes = Vec::with_capacity(16 * HUGE_CLOUD_POINTS);
     for k in 0..HUGE_CLOUD_POINTS {
         // Around the tiny model's 12.8 m ROI, half of it outside; every 1000th point NaN.
-        let z = if k % 1000 == 0 { f32::NAN } else { rng.range(-3.0, 2.0) };
+        let z = if k % 1000 == 0 {
+            f32::NAN
+        } else {
+            rng.range(-3.0, 2.0)
+        };
         for v in [rng.range(-6.4, 19.2), rng.range(-12.8, 12.8), z, rng.unit()] {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
@@ -168,8 +191,16 @@ fn ten_million_points_are_detected_in_bounded_memory() {
     // than that reasoning allows would show. The file alone must show: that is the floor.
     let file_size = (16 * HUGE_CLOUD_POINTS) as u64;
     eprintln!("10M points: peak RSS {} MiB", run.peak_rss / MIB);
-    assert!(run.peak_rss >= file_size, "peak RSS {} B is below the file's size: not measured?", run.peak_rss);
-    assert!(run.peak_rss < GIB, "peak RSS {} MiB for 10M points (bound 1024 MiB)", run.peak_rss / MIB);
+    assert!(
+        run.peak_rss >= file_size,
+        "peak RSS {} B is below the file's size: not measured?",
+        run.peak_rss
+    );
+    assert!(
+        run.peak_rss < GIB,
+        "peak RSS {} MiB for 10M points (bound 1024 MiB)",
+        run.peak_rss / MIB
+    );
 }
 
 /// The golden model with its `pixor.config` rewritten by `edit`; when `shapes` is given,
@@ -177,16 +208,24 @@ fn ten_million_points_are_detected_in_bounded_memory() {
 /// pass and only its size remains to refuse).
 fn edited_model(path: &Path, edit: impl Fn(&mut serde_json::Value), shapes: Option<[[i64; 4]; 3]>) {
     let mut model = pb::ModelProto::decode(&*std::fs::read(golden_model()).unwrap()).unwrap();
-    let entry = model.metadata_props.iter_mut().find(|p| p.key == "pixor.config").expect("golden model has a config");
+    let entry = model
+        .metadata_props
+        .iter_mut()
+        .find(|p| p.key == "pixor.config")
+        .expect("golden model has a config");
     let mut config: serde_json::Value = serde_json::from_str(&entry.value).unwrap();
     edit(&mut config);
     entry.value = config.to_string();
     if let Some(shapes) = shapes {
         let graph = model.graph.as_mut().unwrap();
         let initializers: Vec<String> = graph.initializer.iter().map(|t| t.name.clone()).collect();
-        let input = graph.input.iter_mut().filter(|i| !initializers.contains(&i.name));
+        let input = graph
+            .input
+            .iter_mut()
+            .filter(|i| !initializers.contains(&i.name));
         for (value, shape) in input.chain(graph.output.iter_mut()).zip(shapes) {
-            let Some(pb::type_proto::Value::TensorType(tensor)) = value.r#type.as_mut().and_then(|t| t.value.as_mut())
+            let Some(pb::type_proto::Value::TensorType(tensor)) =
+                value.r#type.as_mut().and_then(|t| t.value.as_mut())
             else {
                 panic!("{} is not a tensor", value.name)
             };
@@ -216,7 +255,11 @@ fn a_config_claiming_an_absurd_grid_is_refused_naming_the_model() {
     );
     let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("absurd grid", &model, &["cells along x"]);
-    assert!(run.peak_rss < 256 * MIB, "absurd grid: peak RSS {} MiB before refusing", run.peak_rss / MIB);
+    assert!(
+        run.peak_rss < 256 * MIB,
+        "absurd grid: peak RSS {} MiB before refusing",
+        run.peak_rss / MIB
+    );
 }
 
 #[test]
@@ -228,19 +271,46 @@ fn a_grid_within_the_config_limits_but_beyond_memory_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let bin = dir.path().join("empty.bin");
     std::fs::write(&bin, b"").unwrap();
-    let golden = std::fs::read_to_string(pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml")).unwrap();
+    let golden = std::fs::read_to_string(
+        pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"),
+    )
+    .unwrap();
     let profile = golden
-        .replace(r#"roi = { x = [0.0, 12.8], y = [-6.4, 6.4], z = [-2.5, 1.0] }"#, r#"roi = { x = [0.0, 3276.8], y = [0.0, 3276.8], z = [-2.5, 1.0] }"#)
-        .replace("resolution = { xy = 0.1, z = 0.1 }", "resolution = { xy = 0.1, z = 3.5 }")
+        .replace(
+            r#"roi = { x = [0.0, 12.8], y = [-6.4, 6.4], z = [-2.5, 1.0] }"#,
+            r#"roi = { x = [0.0, 3276.8], y = [0.0, 3276.8], z = [-2.5, 1.0] }"#,
+        )
+        .replace(
+            "resolution = { xy = 0.1, z = 0.1 }",
+            "resolution = { xy = 0.1, z = 3.5 }",
+        )
         .replace(r#"out_of_range = "channels""#, r#"out_of_range = "drop""#);
-    assert_ne!(profile, golden, "the golden profile's lines changed: update this test");
-    let (toml, model) = (dir.path().join("huge-grid.toml"), dir.path().join("huge-grid.onnx"));
+    assert_ne!(
+        profile, golden,
+        "the golden profile's lines changed: update this test"
+    );
+    let (toml, model) = (
+        dir.path().join("huge-grid.toml"),
+        dir.path().join("huge-grid.onnx"),
+    );
     std::fs::write(&toml, profile).unwrap();
     let export = pixor(
         dir.path(),
-        &[OsStr::new("export"), "--config".as_ref(), toml.as_os_str(), "--seed".as_ref(), "1".as_ref(), "--out".as_ref(), model.as_os_str()],
+        &[
+            OsStr::new("export"),
+            "--config".as_ref(),
+            toml.as_os_str(),
+            "--seed".as_ref(),
+            "1".as_ref(),
+            "--out".as_ref(),
+            model.as_os_str(),
+        ],
     );
-    assert!(export.success, "exporting the 2^31-float profile: {}", export.stderr);
+    assert!(
+        export.success,
+        "exporting the 2^31-float profile: {}",
+        export.stderr
+    );
     let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("2^31-float grid", &model, &["allocate"]);
 }
@@ -256,22 +326,37 @@ fn a_large_grid_on_a_graph_that_cannot_take_it_is_refused_before_allocating_the_
     edited_model(
         &model,
         |c| {
-            c["roi"] = serde_json::json!({ "x": [0.0, 1638.4], "y": [0.0, 1638.4], "z": [-2.5, 1.0] });
+            c["roi"] =
+                serde_json::json!({ "x": [0.0, 1638.4], "y": [0.0, 1638.4], "z": [-2.5, 1.0] });
             c["resolution"] = serde_json::json!({ "xy": 0.1, "z": 3.5 });
             c["channels"] = serde_json::json!(["occupancy_z00", "reflectance_mean"]);
             c["input_shape"] = serde_json::json!([1, 2, side, side]);
         },
-        Some([[1, 2, side, side], [1, 1, side / 4, side / 4], [1, 6, side / 4, side / 4]]),
+        Some([
+            [1, 2, side, side],
+            [1, 1, side / 4, side / 4],
+            [1, 6, side / 4, side / 4],
+        ]),
     );
     let run = detect(dir.path(), &model, None, &[&bin]);
     run.assert_one_line_error("graph refusing the grid", &model, &["tract"]);
-    assert!(run.peak_rss < 512 * MIB, "peak RSS {} MiB to refuse the model", run.peak_rss / MIB);
+    assert!(
+        run.peak_rss < 512 * MIB,
+        "peak RSS {} MiB to refuse the model",
+        run.peak_rss / MIB
+    );
 }
 
 /// A synthetic KITTI label line: a car at (x, z) in the camera frame.
 fn label_line(rng: &mut Rng, score: bool) -> String {
-    let (x, z, ry) = (rng.range(-20.0, 20.0), rng.range(5.0, 70.0), rng.range(-3.1, 3.1));
-    let line = format!("Car 0.00 0 0.00 100.00 150.00 200.00 250.00 1.50 1.60 3.90 {x:.2} 1.50 {z:.2} {ry:.2}");
+    let (x, z, ry) = (
+        rng.range(-20.0, 20.0),
+        rng.range(5.0, 70.0),
+        rng.range(-3.1, 3.1),
+    );
+    let line = format!(
+        "Car 0.00 0 0.00 100.00 150.00 200.00 250.00 1.50 1.60 3.90 {x:.2} 1.50 {z:.2} {ry:.2}"
+    );
     if score {
         format!("{line} {:.4}\n", rng.unit())
     } else {
@@ -321,8 +406,15 @@ fn a_million_ground_truth_lines_without_predictions_evaluate_in_bounded_memory()
     let run = eval(dir.path(), &gt, &pred);
     run.assert_clean("1M ground truths");
     assert!(run.success, "1M ground truths: failed:\n{}", run.stderr);
-    eprintln!("1M ground truths, no detections: peak RSS {} MiB", run.peak_rss / MIB);
-    assert!(run.peak_rss < EVAL_MEMORY_BOUND, "peak RSS {} MiB", run.peak_rss / MIB);
+    eprintln!(
+        "1M ground truths, no detections: peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
+    assert!(
+        run.peak_rss < EVAL_MEMORY_BOUND,
+        "peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
 }
 
 #[test]
@@ -332,8 +424,15 @@ fn a_million_prediction_lines_evaluate_in_bounded_memory() {
     let run = eval(dir.path(), &gt, &pred);
     run.assert_clean("1M predictions");
     assert!(run.success, "1M predictions: failed:\n{}", run.stderr);
-    eprintln!("1M predictions, 10 ground truths: peak RSS {} MiB", run.peak_rss / MIB);
-    assert!(run.peak_rss < EVAL_MEMORY_BOUND, "peak RSS {} MiB", run.peak_rss / MIB);
+    eprintln!(
+        "1M predictions, 10 ground truths: peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
+    assert!(
+        run.peak_rss < EVAL_MEMORY_BOUND,
+        "peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
 }
 
 /// Detections in a frame as `pixor detect` may write them: `pre_nms_top_k` of the profiles.
@@ -346,8 +445,15 @@ fn a_million_ground_truth_lines_with_a_frame_of_detections_evaluate_in_bounded_m
     let run = eval(dir.path(), &gt, &pred);
     run.assert_clean("1M ground truths, 1000 detections");
     assert!(run.success, "failed:\n{}", run.stderr);
-    eprintln!("1M ground truths, 1000 detections: peak RSS {} MiB", run.peak_rss / MIB);
-    assert!(run.peak_rss < EVAL_MEMORY_BOUND, "peak RSS {} MiB", run.peak_rss / MIB);
+    eprintln!(
+        "1M ground truths, 1000 detections: peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
+    assert!(
+        run.peak_rss < EVAL_MEMORY_BOUND,
+        "peak RSS {} MiB",
+        run.peak_rss / MIB
+    );
 }
 
 #[test]
@@ -359,8 +465,15 @@ fn a_cut_bin_is_a_one_line_error_and_an_empty_bin_an_empty_sweep() {
     let out = dir.path().join("out");
     let run = detect(dir.path(), &golden_model(), Some(&out), &[&cut, &empty]);
     run.assert_one_line_error("33-byte .bin", &cut, &["33 bytes"]);
-    assert!(run.stderr.contains("1 of 2 frame(s) failed"), "{}", run.stderr);
-    assert!(!out.join("cut.json").exists(), "a frame that failed left an output");
+    assert!(
+        run.stderr.contains("1 of 2 frame(s) failed"),
+        "{}",
+        run.stderr
+    );
+    assert!(
+        !out.join("cut.json").exists(),
+        "a frame that failed left an output"
+    );
     let detections: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("empty.json")).unwrap()).unwrap();
     assert!(detections.is_array(), "empty sweep: {detections}");

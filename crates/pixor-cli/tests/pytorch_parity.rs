@@ -33,11 +33,16 @@ const REAL_ROI: &str = "roi = { x = [0.0, 70.0], y = [-40.0, 40.0], z = [-2.5, 1
 const SMALL_ROI: &str = "roi = { x = [0.0, 6.0], y = [-3.2, 3.2], z = [-2.5, 1.0] }";
 
 fn golden(name: &str) -> PathBuf {
-    pixor_testkit::workspace_root().join("tests/golden").join(name)
+    pixor_testkit::workspace_root()
+        .join("tests/golden")
+        .join(name)
 }
 
 fn pixor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pixor")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_pixor"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn path_str(p: &Path) -> &str {
@@ -56,12 +61,24 @@ struct TorchRun {
 
 fn torch_run() -> TorchRun {
     let mut npz = NpzReader::new(File::open(golden("pixor-ph-torch.npz")).unwrap()).unwrap();
-    TorchRun { bev: npz.by_name("bev").unwrap(), cls: npz.by_name("cls").unwrap(), reg: npz.by_name("reg").unwrap() }
+    TorchRun {
+        bev: npz.by_name("bev").unwrap(),
+        cls: npz.by_name("cls").unwrap(),
+        reg: npz.by_name("reg").unwrap(),
+    }
 }
 
 /// `pixor export --config <small PH profile> --weights <torch's file>` plus `extra`.
 fn export_torch_weights(config: &Path, weights: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec!["export", "--config", path_str(config), "--weights", path_str(weights), "--out", path_str(out)];
+    let mut args = vec![
+        "export",
+        "--config",
+        path_str(config),
+        "--weights",
+        path_str(weights),
+        "--out",
+        path_str(out),
+    ];
     args.extend_from_slice(extra);
     pixor(&args)
 }
@@ -74,8 +91,14 @@ fn export_ok(config: &Path, out: &Path, extra: &[&str]) {
 /// tract's (cls, reg) on `bev`, through the runtime's loading path.
 fn run_tract(model: &Path, bev: &tract_ndarray::ArrayD<f32>) -> (Vec<f32>, Vec<f32>) {
     let (config, plan) = pixor_runtime::model::load(model).unwrap();
-    assert_eq!(config.input_shape.as_slice(), bev.shape(), "the profile's input is not the bundle's input");
-    let (_, out) = TractNetwork::new(plan, 1).run(bev.clone().into_tensor()).unwrap();
+    assert_eq!(
+        config.input_shape.as_slice(),
+        bev.shape(),
+        "the profile's input is not the bundle's input"
+    );
+    let (_, out) = TractNetwork::new(plan, 1)
+        .run(bev.clone().into_tensor())
+        .unwrap();
     (out.cls().to_vec(), out.reg().to_vec())
 }
 
@@ -84,7 +107,11 @@ fn max_difference(ours: &[f32], torch: &tract_ndarray::ArrayD<f32>) -> (f32, f32
     let torch = torch.as_slice().unwrap();
     assert_eq!(ours.len(), torch.len());
     let scale = torch.iter().map(|v| v.abs()).fold(0f32, f32::max);
-    let diff = ours.iter().zip(torch).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    let diff = ours
+        .iter()
+        .zip(torch)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
     (diff, scale)
 }
 
@@ -94,7 +121,10 @@ fn assert_matches_torch(what: &str, model: &Path) {
     for (name, ours, reference) in [("cls", &cls, &t.cls), ("reg", &reg, &t.reg)] {
         let (diff, scale) = max_difference(ours, reference);
         eprintln!("{what} {name}: max |tract - torch| {diff:.3e} at scale {scale:.3}");
-        assert!(diff <= ATOL + RTOL * scale, "{what} {name}: max |tract - torch| {diff} at scale {scale}");
+        assert!(
+            diff <= ATOL + RTOL * scale,
+            "{what} {name}: max |tract - torch| {diff} at scale {scale}"
+        );
     }
 }
 
@@ -102,7 +132,9 @@ fn batch_norm_count(model: &Path) -> u64 {
     let o = pixor(&["inspect", path_str(model), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    report["op_counts"]["BatchNormalization"].as_u64().unwrap_or(0)
+    report["op_counts"]["BatchNormalization"]
+        .as_u64()
+        .unwrap_or(0)
 }
 
 /// The safetensors header as JSON and the bytes after it.
@@ -125,10 +157,19 @@ fn join_safetensors(header: &serde_json::Map<String, serde_json::Value>, data: &
 #[test]
 fn the_small_profile_is_the_real_ph_profile_but_for_its_roi() {
     let settings = |text: &str| -> Vec<String> {
-        text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).map(String::from).collect()
+        text.lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with('#'))
+            .map(String::from)
+            .collect()
     };
-    let real = std::fs::read_to_string(pixor_testkit::workspace_root().join("models/pixor-ph-kitti.toml")).unwrap();
-    assert!(real.contains(REAL_ROI), "models/pixor-ph-kitti.toml no longer has the ROI {REAL_ROI}");
+    let real =
+        std::fs::read_to_string(pixor_testkit::workspace_root().join("models/pixor-ph-kitti.toml"))
+            .unwrap();
+    assert!(
+        real.contains(REAL_ROI),
+        "models/pixor-ph-kitti.toml no longer has the ROI {REAL_ROI}"
+    );
     let small = std::fs::read_to_string(golden("pixor-ph-torch.toml")).unwrap();
     assert_eq!(
         settings(&small),
@@ -143,15 +184,28 @@ fn torch_weights_export_unchanged_and_compute_what_torch_computes() {
     let weights = std::fs::read(golden("pixor-ph-torch.safetensors")).unwrap();
     let (header, _) = split_safetensors(&weights);
     // The file is torch's own, int64 BatchNorm counters included.
-    let dtypes: std::collections::BTreeSet<_> = header.values().filter_map(|v| v["dtype"].as_str()).collect();
+    let dtypes: std::collections::BTreeSet<_> = header
+        .values()
+        .filter_map(|v| v["dtype"].as_str())
+        .collect();
     assert_eq!(dtypes, ["F32", "I64"].into(), "dtypes torch wrote");
-    let counters = header.iter().filter(|(k, v)| k.ends_with(".num_batches_tracked") && v["dtype"] == "I64").count();
-    assert_eq!(counters, 64, "I64 num_batches_tracked entries, one per BatchNorm2d");
+    let counters = header
+        .iter()
+        .filter(|(k, v)| k.ends_with(".num_batches_tracked") && v["dtype"] == "I64")
+        .count();
+    assert_eq!(
+        counters, 64,
+        "I64 num_batches_tracked entries, one per BatchNorm2d"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ph.onnx");
     export_ok(&golden("pixor-ph-torch.toml"), &out, &[]);
-    assert_eq!(batch_norm_count(&out) as usize, counters, "one BatchNormalization per torch BatchNorm2d");
+    assert_eq!(
+        batch_norm_count(&out) as usize,
+        counters,
+        "one BatchNormalization per torch BatchNorm2d"
+    );
     assert_matches_torch("unfolded", &out);
 }
 
@@ -160,7 +214,11 @@ fn folded_batch_norms_still_compute_what_torch_computes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ph-folded.onnx");
     export_ok(&golden("pixor-ph-torch.toml"), &out, &["--fold-bn"]);
-    assert_eq!(batch_norm_count(&out), 0, "--fold-bn left BatchNormalization nodes");
+    assert_eq!(
+        batch_norm_count(&out),
+        0,
+        "--fold-bn left BatchNormalization nodes"
+    );
     assert_matches_torch("folded", &out);
 }
 
@@ -178,7 +236,10 @@ fn a_header_with_relus_is_told_apart_from_torchs() {
     let t = torch_run();
     let (_, reg) = run_tract(&out, &t.bev);
     let (diff, scale) = max_difference(&reg, &t.reg);
-    assert!(diff > 100.0 * (ATOL + RTOL * scale), "header ReLUs moved reg by only {diff} at scale {scale}");
+    assert!(
+        diff > 100.0 * (ATOL + RTOL * scale),
+        "header ReLUs moved reg by only {diff} at scale {scale}"
+    );
 }
 
 #[test]
@@ -186,7 +247,10 @@ fn a_tensor_of_the_wrong_shape_is_refused_by_name() {
     let bytes = std::fs::read(golden("pixor-ph-torch.safetensors")).unwrap();
     let (mut header, data) = split_safetensors(&bytes);
     // Same element count, so the file stays a valid safetensors file: only the shape lies.
-    assert_eq!(header["header.reghead.weight"]["shape"], serde_json::json!([6, 96, 3, 3]));
+    assert_eq!(
+        header["header.reghead.weight"]["shape"],
+        serde_json::json!([6, 96, 3, 3])
+    );
     header["header.reghead.weight"]["shape"] = serde_json::json!([6, 96, 9, 1]);
     let dir = tempfile::tempdir().unwrap();
     let corrupt = dir.path().join("corrupt.safetensors");
@@ -197,7 +261,12 @@ fn a_tensor_of_the_wrong_shape_is_refused_by_name() {
     let err = stderr(&o);
     assert!(!o.status.success(), "a corrupted tensor was accepted");
     assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    for needle in ["corrupt.safetensors", "header.reghead.weight", "[6, 96, 9, 1]", "[6, 96, 3, 3]"] {
+    for needle in [
+        "corrupt.safetensors",
+        "header.reghead.weight",
+        "[6, 96, 9, 1]",
+        "[6, 96, 3, 3]",
+    ] {
         assert!(err.contains(needle), "{needle:?} not in {err}");
     }
     assert!(!out.exists(), "a refused export wrote {}", out.display());

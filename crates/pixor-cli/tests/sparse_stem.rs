@@ -27,15 +27,42 @@ impl SplitMix {
 /// points on its four edges and corners, some above and below the height range.
 fn cloud(seed: u64, n: usize) -> Vec<[f32; 4]> {
     let mut rng = SplitMix(seed);
-    let mut points: Vec<[f32; 4]> = (0..n).map(|_| [rng.next() * 12.8, rng.next() * 12.8 - 6.4, rng.next() * 4.0 - 2.8, rng.next()]).collect();
-    for &(x, y) in &[(0.0, -6.4), (12.79, 6.39), (0.0, 6.39), (12.79, -6.4), (6.4, -6.4), (6.4, 6.39), (0.0, 0.0), (12.79, 0.0)] {
+    let mut points: Vec<[f32; 4]> = (0..n)
+        .map(|_| {
+            [
+                rng.next() * 12.8,
+                rng.next() * 12.8 - 6.4,
+                rng.next() * 4.0 - 2.8,
+                rng.next(),
+            ]
+        })
+        .collect();
+    for &(x, y) in &[
+        (0.0, -6.4),
+        (12.79, 6.39),
+        (0.0, 6.39),
+        (12.79, -6.4),
+        (6.4, -6.4),
+        (6.4, 6.39),
+        (0.0, 0.0),
+        (12.79, 0.0),
+    ] {
         points.push([x, y, -1.0, 0.5]);
     }
     points
 }
 
 fn detector(model: &Path, plain_graph: bool, threads: usize) -> Detector {
-    Detector::load(model, &DetectorOptions { plain_graph, score_threshold: Some(0.0), threads, ..Default::default() }).unwrap()
+    Detector::load(
+        model,
+        &DetectorOptions {
+            plain_graph,
+            score_threshold: Some(0.0),
+            threads,
+            ..Default::default()
+        },
+    )
+    .unwrap()
 }
 
 pub fn check_sequence(model: &Path) {
@@ -46,16 +73,35 @@ pub fn check_sequence(model: &Path) {
 /// split the grid into ranges of unequal length).
 pub fn check_sequence_on(model: &Path, threads: usize) {
     let (mut sparse, mut plain) = (detector(model, false, threads), detector(model, true, 1));
-    assert_eq!(sparse.sparse_stem_layers(), 2, "the golden model starts with two Conv-BN-ReLU units");
+    assert_eq!(
+        sparse.sparse_stem_layers(),
+        2,
+        "the golden model starts with two Conv-BN-ReLU units"
+    );
     assert_eq!(plain.sparse_stem_layers(), 0);
-    assert!(sparse.fused_conv_units() > 0, "the golden model's bottleneck blocks have 1×1 units");
+    assert!(
+        sparse.fused_conv_units() > 0,
+        "the golden model's bottleneck blocks have 1×1 units"
+    );
     assert_eq!(plain.fused_conv_units(), 0);
     // Dense, then sparser, then nothing, then dense again: every frame must put back
     // exactly what the one before changed.
-    for (frame, points) in [cloud(1, 3000), cloud(2, 40), Vec::new(), cloud(3, 800), cloud(3, 800)].iter().enumerate() {
+    for (frame, points) in [
+        cloud(1, 3000),
+        cloud(2, 40),
+        Vec::new(),
+        cloud(3, 800),
+        cloud(3, 800),
+    ]
+    .iter()
+    .enumerate()
+    {
         let (_, ours) = sparse.detect_with_maps(points).unwrap();
         let (_, reference) = plain.detect_with_maps(points).unwrap();
-        for (name, a, b) in [("cls", ours.cls(), reference.cls()), ("reg", ours.reg(), reference.reg())] {
+        for (name, a, b) in [
+            ("cls", ours.cls(), reference.cls()),
+            ("reg", ours.reg(), reference.reg()),
+        ] {
             let r = compare_map(name, a, b);
             assert!(r.ok, "{}: frame {frame}: {r:?}", model.display());
         }
@@ -85,9 +131,18 @@ fn the_sparse_stem_also_reads_folded_batch_norms() {
 
 /// The golden profile exported with BatchNorms folded into the convolutions, in `dir`.
 pub fn export_folded(dir: &Path) -> std::path::PathBuf {
-    let (profile, out) = (pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"), dir.join("folded.onnx"));
+    let (profile, out) = (
+        pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"),
+        dir.join("folded.onnx"),
+    );
     let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
-        .args([OsStr::new("export"), "--config".as_ref(), profile.as_os_str(), "--out".as_ref(), out.as_os_str()])
+        .args([
+            OsStr::new("export"),
+            "--config".as_ref(),
+            profile.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ])
         .args(["--seed", "5", "--random-bn-stats", "6", "--fold-bn"])
         .output()
         .unwrap();

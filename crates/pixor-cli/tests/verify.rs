@@ -25,7 +25,17 @@ fn stderr(o: &Output) -> String {
 fn export(profile: &Path, dir: &Path) -> PathBuf {
     let out = dir.join("model.onnx");
     let o = pixor(
-        &[OsStr::new("export"), "--config".as_ref(), profile.as_os_str(), "--out".as_ref(), out.as_os_str(), "--seed".as_ref(), "11".as_ref(), "--random-bn-stats".as_ref(), "12".as_ref()],
+        &[
+            OsStr::new("export"),
+            "--config".as_ref(),
+            profile.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--seed".as_ref(),
+            "11".as_ref(),
+            "--random-bn-stats".as_ref(),
+            "12".as_ref(),
+        ],
         None,
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -33,7 +43,9 @@ fn export(profile: &Path, dir: &Path) -> PathBuf {
 }
 
 fn model_profile(name: &str) -> PathBuf {
-    pixor_testkit::workspace_root().join("models").join(format!("{name}.toml"))
+    pixor_testkit::workspace_root()
+        .join("models")
+        .join(format!("{name}.toml"))
 }
 
 /// Verification environment: the venv's Python and onnxruntime library, or a skip.
@@ -44,35 +56,69 @@ fn environment() -> Option<(PathBuf, PathBuf)> {
 /// Every cell passes a threshold of 0: decoding and NMS see the full top-k.
 const ALL_CELLS: &str = "0.0";
 
-fn verify(model: &Path, inputs: &[PathBuf], python: &Path, ort: &Path, extra: &[&str]) -> (Output, serde_json::Value) {
+fn verify(
+    model: &Path,
+    inputs: &[PathBuf],
+    python: &Path,
+    ort: &Path,
+    extra: &[&str],
+) -> (Output, serde_json::Value) {
     let json = model.with_extension("verify.json");
-    let mut args: Vec<&OsStr> = vec!["verify".as_ref(), "--model".as_ref(), model.as_os_str(), "--python".as_ref(), python.as_os_str()];
+    let mut args: Vec<&OsStr> = vec![
+        "verify".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--python".as_ref(),
+        python.as_os_str(),
+    ];
     args.extend(["--threads", "2", "--score-threshold", ALL_CELLS, "--json"].map(OsStr::new));
     args.push(json.as_os_str());
     args.extend(extra.iter().map(OsStr::new));
     args.extend(inputs.iter().map(|p| p.as_os_str()));
     let o = pixor(&args, Some(ort));
-    let report = serde_json::from_str(&std::fs::read_to_string(&json).unwrap_or_else(|e| panic!("{e}: {}", stderr(&o)))).unwrap();
+    let report = serde_json::from_str(
+        &std::fs::read_to_string(&json).unwrap_or_else(|e| panic!("{e}: {}", stderr(&o))),
+    )
+    .unwrap();
     (o, report)
 }
 
 fn passes_on_every_real_frame(profile: &str) {
-    let Some((python, ort)) = environment() else { return };
+    let Some((python, ort)) = environment() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let model = export(&model_profile(profile), dir.path());
     // Full sweeps and camera-view crops share frame names: one run per folder.
     for sub in ["velodyne", "velodyne_reduced"] {
-        let (o, report) = verify(&model, &[pixor_testkit::kitti_dir().join(sub)], &python, &ort, &[]);
-        assert!(o.status.success(), "{profile} {sub}: {}\n{}", stderr(&o), String::from_utf8_lossy(&o.stdout));
+        let (o, report) = verify(
+            &model,
+            &[pixor_testkit::kitti_dir().join(sub)],
+            &python,
+            &ort,
+            &[],
+        );
+        assert!(
+            o.status.success(),
+            "{profile} {sub}: {}\n{}",
+            stderr(&o),
+            String::from_utf8_lossy(&o.stdout)
+        );
         assert_eq!(report["ok"], true);
         let frames = report["frames"].as_array().unwrap();
-        let expected = pixor_testkit::kitti_velodyne_files().iter().filter(|p| p.parent().unwrap().ends_with(sub)).count();
+        let expected = pixor_testkit::kitti_velodyne_files()
+            .iter()
+            .filter(|p| p.parent().unwrap().ends_with(sub))
+            .count();
         assert_eq!(frames.len(), expected);
         for f in frames {
             assert_eq!(f["voxels"]["differing"], 0, "{f}");
             assert!(f["voxels"]["cells"].as_u64().unwrap() > 0);
             assert_eq!(f["network"]["same_input"], true);
-            assert!(f["detections"]["matched"].as_u64().unwrap() > 0, "threshold 0 keeps boxes: {f}");
+            assert!(
+                f["detections"]["matched"].as_u64().unwrap() > 0,
+                "threshold 0 keeps boxes: {f}"
+            );
         }
     }
 }
@@ -93,7 +139,9 @@ fn golden_tiny() -> PathBuf {
 
 #[test]
 fn a_broken_stage_fails_verify_and_is_named() {
-    let Some((python, ort)) = environment() else { return };
+    let Some((python, ort)) = environment() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("tiny.onnx");
     std::fs::copy(golden_tiny(), &model).unwrap();
@@ -101,17 +149,33 @@ fn a_broken_stage_fails_verify_and_is_named() {
     let (clean, _) = verify(&model, std::slice::from_ref(&frame), &python, &ort, &[]);
     assert!(clean.status.success(), "{}", stderr(&clean));
     for stage in ["voxels", "network", "detections"] {
-        let (o, report) = verify(&model, std::slice::from_ref(&frame), &python, &ort, &["--inject-fault", stage]);
+        let (o, report) = verify(
+            &model,
+            std::slice::from_ref(&frame),
+            &python,
+            &ort,
+            &["--inject-fault", stage],
+        );
         assert!(!o.status.success(), "{stage}: a broken stage must fail");
         let message = stderr(&o);
-        assert!(message.contains(&format!("000008 at {stage}")), "{stage}: {message}");
+        assert!(
+            message.contains(&format!("000008 at {stage}")),
+            "{stage}: {message}"
+        );
         assert_eq!(report["ok"], false);
-        assert_eq!(report["frames"][0]["failed_stages"], serde_json::json!([stage]), "only the broken stage fails");
+        assert_eq!(
+            report["frames"][0]["failed_stages"],
+            serde_json::json!([stage]),
+            "only the broken stage fails"
+        );
         let table = String::from_utf8_lossy(&o.stdout).into_owned();
         assert!(table.contains("FAIL"), "{table}");
         if stage == "voxels" {
             assert_eq!(report["frames"][0]["voxels"]["differing"], 1);
-            assert!(table.contains("cell c"), "the differing cell is listed: {table}");
+            assert!(
+                table.contains("cell c"),
+                "the differing cell is listed: {table}"
+            );
         }
     }
 }
@@ -120,25 +184,57 @@ fn a_broken_stage_fails_verify_and_is_named() {
 fn a_missing_onnxruntime_library_is_one_clear_error() {
     let frame = pixor_testkit::kitti_dir().join("velodyne/000008.bin");
     let golden = golden_tiny();
-    let o = pixor(&[OsStr::new("verify"), "--model".as_ref(), golden.as_os_str(), frame.as_os_str()], None);
+    let o = pixor(
+        &[
+            OsStr::new("verify"),
+            "--model".as_ref(),
+            golden.as_os_str(),
+            frame.as_os_str(),
+        ],
+        None,
+    );
     assert!(!o.status.success());
     let message = stderr(&o);
     assert_eq!(message.trim().lines().count(), 1, "{message}");
-    assert!(message.contains("--ort-lib") && message.contains("ORT_DYLIB_PATH"), "{message}");
-    let o = pixor(&[OsStr::new("detect"), "--backend".as_ref(), "ort".as_ref(), "--ort-lib".as_ref(), "/nonexistent/libonnxruntime.so".as_ref(), "--model".as_ref(), golden.as_os_str(), frame.as_os_str()], None);
+    assert!(
+        message.contains("--ort-lib") && message.contains("ORT_DYLIB_PATH"),
+        "{message}"
+    );
+    let o = pixor(
+        &[
+            OsStr::new("detect"),
+            "--backend".as_ref(),
+            "ort".as_ref(),
+            "--ort-lib".as_ref(),
+            "/nonexistent/libonnxruntime.so".as_ref(),
+            "--model".as_ref(),
+            golden.as_os_str(),
+            frame.as_os_str(),
+        ],
+        None,
+    );
     assert!(!o.status.success());
     let message = stderr(&o);
-    assert!(message.contains("/nonexistent/libonnxruntime.so") && message.trim().lines().count() == 1, "{message}");
+    assert!(
+        message.contains("/nonexistent/libonnxruntime.so") && message.trim().lines().count() == 1,
+        "{message}"
+    );
 }
 
 fn read_boxes(path: &Path) -> Vec<ScoredBox> {
-    let detections: Vec<pixor_runtime::Detection> = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    detections.iter().map(|d| ScoredBox::new(d.bev_box(), d.score as f64)).collect()
+    let detections: Vec<pixor_runtime::Detection> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    detections
+        .iter()
+        .map(|d| ScoredBox::new(d.bev_box(), d.score as f64))
+        .collect()
 }
 
 #[test]
 fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
-    let Some((_, ort)) = environment() else { return };
+    let Some((_, ort)) = environment() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let model = export(&model_profile("pixor-ph-kitti"), dir.path());
     let input = pixor_testkit::kitti_dir().join("velodyne");
@@ -146,7 +242,20 @@ fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
     for backend in ["tract", "ort"] {
         let out = dir.path().join(backend);
         let o = pixor(
-            &[OsStr::new("detect"), "--backend".as_ref(), backend.as_ref(), "--model".as_ref(), model.as_os_str(), "--out".as_ref(), out.as_os_str(), "--score-threshold".as_ref(), ALL_CELLS.as_ref(), "--threads".as_ref(), "2".as_ref(), input.as_os_str()],
+            &[
+                OsStr::new("detect"),
+                "--backend".as_ref(),
+                backend.as_ref(),
+                "--model".as_ref(),
+                model.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--score-threshold".as_ref(),
+                ALL_CELLS.as_ref(),
+                "--threads".as_ref(),
+                "2".as_ref(),
+                input.as_os_str(),
+            ],
             Some(&ort),
         );
         assert!(o.status.success(), "{backend}: {}", stderr(&o));
@@ -154,14 +263,39 @@ fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
     }
     // detect writes no candidates: the union of the kept sets stands in for them, and
     // its lowest score for the top-k cut (`pre_nms_top_k` = its length marks it full).
-    for bin in pixor_testkit::kitti_velodyne_files().iter().filter(|p| p.parent().unwrap().ends_with("velodyne")) {
+    for bin in pixor_testkit::kitti_velodyne_files()
+        .iter()
+        .filter(|p| p.parent().unwrap().ends_with("velodyne"))
+    {
         let name = format!("{}.json", bin.file_stem().unwrap().to_string_lossy());
-        let (a, b) = (read_boxes(&outputs[0].join(&name)), read_boxes(&outputs[1].join(&name)));
+        let (a, b) = (
+            read_boxes(&outputs[0].join(&name)),
+            read_boxes(&outputs[1].join(&name)),
+        );
         assert!(!a.is_empty());
         let all: Vec<ScoredBox> = a.iter().chain(&b).copied().collect();
-        let decisions = Decisions { score_threshold: 0.0, nms_iou: 0.1, pre_nms_top_k: all.len() };
-        let r = compare_detections(BoxSets { kept: &a, candidates: &all }, BoxSets { kept: &b, candidates: &all }, &decisions);
+        let decisions = Decisions {
+            score_threshold: 0.0,
+            nms_iou: 0.1,
+            pre_nms_top_k: all.len(),
+        };
+        let r = compare_detections(
+            BoxSets {
+                kept: &a,
+                candidates: &all,
+            },
+            BoxSets {
+                kept: &b,
+                candidates: &all,
+            },
+            &decisions,
+        );
         assert!(r.ok, "{name}: {r:?}");
-        assert!(r.matched * 10 >= a.len() * 9, "{name}: most boxes match one to one: {} of {}", r.matched, a.len());
+        assert!(
+            r.matched * 10 >= a.len() * 9,
+            "{name}: most boxes match one to one: {} of {}",
+            r.matched,
+            a.len()
+        );
     }
 }

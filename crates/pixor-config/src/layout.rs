@@ -84,7 +84,10 @@ impl ChannelLayout {
         if height_slices == 0 {
             return Err(ConfigError::Invalid("channels: no occupancy slices".into()));
         }
-        Ok(ChannelLayout { height_slices, out_of_range })
+        Ok(ChannelLayout {
+            height_slices,
+            out_of_range,
+        })
     }
 }
 
@@ -95,18 +98,39 @@ mod tests {
     #[test]
     fn names_round_trip_for_both_layouts() {
         for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
-            let layout = ChannelLayout { height_slices: 35, out_of_range };
+            let layout = ChannelLayout {
+                height_slices: 35,
+                out_of_range,
+            };
             let names = layout.names();
             assert_eq!(names.len(), layout.channel_count());
             assert_eq!(ChannelLayout::from_names(&names).unwrap(), layout);
         }
-        assert_eq!(ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Channels }.channel_count(), 38);
-        assert_eq!(ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.channel_count(), 36);
+        assert_eq!(
+            ChannelLayout {
+                height_slices: 35,
+                out_of_range: OutOfRange::Channels
+            }
+            .channel_count(),
+            38
+        );
+        assert_eq!(
+            ChannelLayout {
+                height_slices: 35,
+                out_of_range: OutOfRange::Drop
+            }
+            .channel_count(),
+            36
+        );
     }
 
     #[test]
     fn unknown_layout_is_refused() {
-        let mut names = ChannelLayout { height_slices: 3, out_of_range: OutOfRange::Drop }.names();
+        let mut names = ChannelLayout {
+            height_slices: 3,
+            out_of_range: OutOfRange::Drop,
+        }
+        .names();
         names.insert(1, "density".into());
         let err = ChannelLayout::from_names(&names).unwrap_err().to_string();
         assert!(err.contains("density"), "{err}");

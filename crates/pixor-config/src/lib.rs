@@ -126,8 +126,13 @@ impl DetectorConfig {
 
     /// Finds and parses the configuration among a model's metadata entries (ONNX
     /// `metadata_props` as key/value pairs).
-    pub fn from_metadata<'a>(entries: impl IntoIterator<Item = (&'a str, &'a str)>) -> Result<Self, ConfigError> {
-        let (_, value) = entries.into_iter().find(|(k, _)| *k == METADATA_KEY).ok_or(ConfigError::Missing)?;
+    pub fn from_metadata<'a>(
+        entries: impl IntoIterator<Item = (&'a str, &'a str)>,
+    ) -> Result<Self, ConfigError> {
+        let (_, value) = entries
+            .into_iter()
+            .find(|(k, _)| *k == METADATA_KEY)
+            .ok_or(ConfigError::Missing)?;
         Self::from_json(value)
     }
 
@@ -169,12 +174,16 @@ impl DetectorConfig {
         }
         for (axis, r) in [("x", self.roi.x), ("y", self.roi.y), ("z", self.roi.z)] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                return Err(invalid(format!("roi.{axis} = {r:?} is not a finite range with min < max")));
+                return Err(invalid(format!(
+                    "roi.{axis} = {r:?} is not a finite range with min < max"
+                )));
             }
         }
         for (name, res) in [("xy", self.resolution.xy), ("z", self.resolution.z)] {
             if !(res.is_finite() && res > 0.0) {
-                return Err(invalid(format!("resolution.{name} = {res} must be positive")));
+                return Err(invalid(format!(
+                    "resolution.{name} = {res} must be positive"
+                )));
             }
         }
         const MAX_CELLS_PER_AXIS: usize = 1 << 16;
@@ -219,13 +228,21 @@ impl DetectorConfig {
         if self.target_std.iter().any(|s| !(s.is_finite() && *s > 0.0))
             || self.target_mean.iter().any(|m| !m.is_finite())
         {
-            return Err(invalid("target_mean must be finite and target_std positive"));
+            return Err(invalid(
+                "target_mean must be finite and target_std positive",
+            ));
         }
         if !(0.0..=1.0).contains(&self.score_threshold) {
-            return Err(invalid(format!("score_threshold {} is not in [0, 1]", self.score_threshold)));
+            return Err(invalid(format!(
+                "score_threshold {} is not in [0, 1]",
+                self.score_threshold
+            )));
         }
         if !(0.0..=1.0).contains(&self.nms_iou) {
-            return Err(invalid(format!("nms_iou {} is not in [0, 1]", self.nms_iou)));
+            return Err(invalid(format!(
+                "nms_iou {} is not in [0, 1]",
+                self.nms_iou
+            )));
         }
         if self.pre_nms_top_k == 0 {
             return Err(invalid("pre_nms_top_k must be at least 1"));
@@ -242,9 +259,17 @@ mod tests {
         DetectorConfig {
             format_version: FORMAT_VERSION,
             profile: "pixor-kitti".into(),
-            roi: Roi { x: [0.0, 70.0], y: [-40.0, 40.0], z: [-2.5, 1.0] },
+            roi: Roi {
+                x: [0.0, 70.0],
+                y: [-40.0, 40.0],
+                z: [-2.5, 1.0],
+            },
             resolution: Resolution { xy: 0.1, z: 0.1 },
-            channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Channels }.names(),
+            channels: ChannelLayout {
+                height_slices: 35,
+                out_of_range: OutOfRange::Channels,
+            }
+            .names(),
             input_shape: [1, 38, 800, 700],
             output_stride: 4,
             target_mean: [0.0; 6],
@@ -272,14 +297,21 @@ mod tests {
         let mut c = paper();
         c.input_shape = [1, 38, 800, 704];
         let err = c.validate().unwrap_err().to_string();
-        assert!(err.contains("[1, 38, 800, 704]") && err.contains("[1, 38, 800, 700]"), "{err}");
+        assert!(
+            err.contains("[1, 38, 800, 704]") && err.contains("[1, 38, 800, 700]"),
+            "{err}"
+        );
     }
 
     #[test]
     fn absurd_grid_is_refused() {
         let mut c = paper();
         c.resolution.xy = 1e-6;
-        assert!(c.validate().unwrap_err().to_string().contains("cells along"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("cells along"));
     }
 
     #[test]
@@ -298,6 +330,9 @@ mod tests {
         assert_eq!(cell_index(f32::INFINITY, 0.0, 0.1), Some(i64::MAX));
         assert_eq!(cell_index(f32::NAN, 0.0, 0.1), None);
         // 0.3 / 0.1 in f32 is 2.9999998 under a reciprocal multiply but 3 when divided.
-        assert_eq!(cell_index(0.3, 0.0, 0.1), Some((0.3f32 / 0.1f32).floor() as i64));
+        assert_eq!(
+            cell_index(0.3, 0.0, 0.1),
+            Some((0.3f32 / 0.1f32).floor() as i64)
+        );
     }
 }

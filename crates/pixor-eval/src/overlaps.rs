@@ -40,7 +40,14 @@ pub(crate) struct TooManyPairs;
 
 impl TooManyPairs {
     /// The error for frame `frame` of `metric`, where `detections` met `ground_truths`.
-    pub(crate) fn in_frame(self, metric: &str, frame: &str, detections: usize, ground_truths: usize, threshold: f64) -> crate::EvalError {
+    pub(crate) fn in_frame(
+        self,
+        metric: &str,
+        frame: &str,
+        detections: usize,
+        ground_truths: usize,
+        threshold: f64,
+    ) -> crate::EvalError {
         crate::EvalError::Invalid(format!(
             "frame {frame}: {metric}: more than {MAX_PAIRS} detection/ground-truth pairs overlap by IoU > {threshold} \
              over the evaluation (this frame has {detections} detections, {ground_truths} ground truths): boxes stacked \
@@ -62,7 +69,12 @@ impl Overlaps {
     /// Every pair with `iou(row, column) > threshold`, the IoU exactly as
     /// [`pixor_geometry::iou`] gives it. `threshold` must be positive: pairs that do not
     /// overlap are then never formed. The pairs kept are taken from `budget`.
-    pub(crate) fn above(rows: &[BevBox], columns: &[BevBox], threshold: f64, budget: &mut PairBudget) -> Result<Overlaps, TooManyPairs> {
+    pub(crate) fn above(
+        rows: &[BevBox],
+        columns: &[BevBox],
+        threshold: f64,
+        budget: &mut PairBudget,
+    ) -> Result<Overlaps, TooManyPairs> {
         assert!(threshold > 0.0, "only pairs that overlap can be listed");
         // The tree holds the fewer boxes: it stays small, and each of the many is looked
         // up in it more cheaply than each of the few in a big one.
@@ -76,7 +88,12 @@ impl Overlaps {
     }
 
     /// [`Overlaps::above`] with the columns in the tree and each row looked up in it.
-    fn looked_up(rows: &[BevBox], columns: &[BevBox], threshold: f64, max_pairs: usize) -> Result<Overlaps, TooManyPairs> {
+    fn looked_up(
+        rows: &[BevBox],
+        columns: &[BevBox],
+        threshold: f64,
+        max_pairs: usize,
+    ) -> Result<Overlaps, TooManyPairs> {
         // An invalid box overlaps nothing (IoU 0), so it is neither indexed nor looked up.
         // What the bound reads rides along in the tree, next to the extent it finds.
         let index = BoxIndex::new(

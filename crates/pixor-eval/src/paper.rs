@@ -140,7 +140,10 @@ struct PreparedFrame {
 /// ([`crate::overlaps::MAX_PAIRS`]).
 pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Result<Vec<RangeResult>, EvalError> {
     let mut budget = PairBudget::new();
-    let prepared: Vec<PreparedFrame> = frames.iter().map(|f| prepare(f, roi, &mut budget)).collect::<Result<_, _>>()?;
+    let prepared: Vec<PreparedFrame> = frames
+        .iter()
+        .map(|f| prepare(f, roi, &mut budget))
+        .collect::<Result<_, _>>()?;
     Ok(RANGE_BINS
         .iter()
         .map(|bin| {
@@ -259,7 +262,15 @@ fn prepare(frame: &Frame, roi: &Roi, budget: &mut PairBudget) -> Result<Prepared
         lowest_threshold,
         budget,
     )
-    .map_err(|e| e.in_frame("paper metric", &frame.name, detections.len(), ground_truth.len(), lowest_threshold))?;
+    .map_err(|e| {
+        e.in_frame(
+            "paper metric",
+            &frame.name,
+            detections.len(),
+            ground_truth.len(),
+            lowest_threshold,
+        )
+    })?;
     Ok(PreparedFrame {
         ground_truth,
         detections,

@@ -21,7 +21,11 @@ impl BevBox {
     /// Every field finite and both sizes non-negative. IoU treats any other box as
     /// overlapping nothing (see [`crate::iou`]).
     pub fn is_valid(&self) -> bool {
-        [self.x, self.y, self.yaw, self.w, self.l].iter().all(|v| v.is_finite()) && self.w >= 0.0 && self.l >= 0.0
+        [self.x, self.y, self.yaw, self.w, self.l]
+            .iter()
+            .all(|v| v.is_finite())
+            && self.w >= 0.0
+            && self.l >= 0.0
     }
 
     /// The four corners relative to the centre, in world axes, counter-clockwise
@@ -48,7 +52,8 @@ impl BevBox {
     /// The four corners in world coordinates, counter-clockwise from front-left
     /// (the order of [`BevBox::corner_offsets`]).
     pub fn corners(&self) -> [[f64; 2]; 4] {
-        self.corner_offsets().map(|[dx, dy]| [self.x + dx, self.y + dy])
+        self.corner_offsets()
+            .map(|[dx, dy]| [self.x + dx, self.y + dy])
     }
 
     /// `w * l`; meaningful for a valid box.
@@ -70,8 +75,15 @@ mod tests {
     fn corners_run_counter_clockwise_with_the_box_area() {
         let b = BevBox::new(3.0, -2.0, 0.7, 1.6, 3.9);
         let c = b.corners();
-        let twice_area: f64 = (0..4).map(|i| c[i][0] * c[(i + 1) % 4][1] - c[(i + 1) % 4][0] * c[i][1]).sum();
-        assert!((0.5 * twice_area - b.area()).abs() < 1e-12, "signed area {} vs {}", 0.5 * twice_area, b.area());
+        let twice_area: f64 = (0..4)
+            .map(|i| c[i][0] * c[(i + 1) % 4][1] - c[(i + 1) % 4][0] * c[i][1])
+            .sum();
+        assert!(
+            (0.5 * twice_area - b.area()).abs() < 1e-12,
+            "signed area {} vs {}",
+            0.5 * twice_area,
+            b.area()
+        );
     }
 
     #[test]
@@ -79,7 +91,10 @@ mod tests {
         let b = BevBox::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 2.0, 4.0);
         let [x, y] = b.corners()[0];
         // Heading +y: ahead is +y, left is -x.
-        assert!((x + 1.0).abs() < 1e-15 && (y - 2.0).abs() < 1e-15, "front-left at ({x}, {y})");
+        assert!(
+            (x + 1.0).abs() < 1e-15 && (y - 2.0).abs() < 1e-15,
+            "front-left at ({x}, {y})"
+        );
     }
 
     #[test]

@@ -22,7 +22,10 @@ pub(crate) struct ClipScratch {
 
 impl ClipScratch {
     pub(crate) fn new() -> Self {
-        ClipScratch { front: [[0.0; 2]; CAPACITY], back: [[0.0; 2]; CAPACITY] }
+        ClipScratch {
+            front: [[0.0; 2]; CAPACITY],
+            back: [[0.0; 2]; CAPACITY],
+        }
     }
 
     /// Area of `quad ∩ [-half_l, half_l] × [-half_w, half_w]`; `quad` must be convex
@@ -52,7 +55,12 @@ impl ClipScratch {
 
 /// Keeps the part of `input` where `sign * p[AXIS] <= limit`, writing it to `output`;
 /// returns the vertex count. Points on the line count as inside.
-fn clip_half_plane<const AXIS: usize>(input: &[[f64; 2]], output: &mut Polygon, sign: f64, limit: f64) -> usize {
+fn clip_half_plane<const AXIS: usize>(
+    input: &[[f64; 2]],
+    output: &mut Polygon,
+    sign: f64,
+    limit: f64,
+) -> usize {
     let slack = |p: &[f64; 2]| limit - sign * p[AXIS];
     let mut len = 0;
     let mut push = |p: [f64; 2]| {
@@ -67,11 +75,23 @@ fn clip_half_plane<const AXIS: usize>(input: &[[f64; 2]], output: &mut Polygon, 
         let cur_slack = slack(&cur);
         if cur_slack >= 0.0 {
             if prev_slack < 0.0 {
-                push(crossing::<AXIS>(prev, prev_slack, cur, cur_slack, sign * limit));
+                push(crossing::<AXIS>(
+                    prev,
+                    prev_slack,
+                    cur,
+                    cur_slack,
+                    sign * limit,
+                ));
             }
             push(cur);
         } else if prev_slack >= 0.0 {
-            push(crossing::<AXIS>(prev, prev_slack, cur, cur_slack, sign * limit));
+            push(crossing::<AXIS>(
+                prev,
+                prev_slack,
+                cur,
+                cur_slack,
+                sign * limit,
+            ));
         }
         (prev, prev_slack) = (cur, cur_slack);
     }
@@ -80,7 +100,13 @@ fn clip_half_plane<const AXIS: usize>(input: &[[f64; 2]], output: &mut Polygon, 
 
 /// Where segment `p`–`q` meets the clip line; the slacks have opposite signs, so the
 /// denominator is never zero and the parameter stays in [0, 1].
-fn crossing<const AXIS: usize>(p: [f64; 2], p_slack: f64, q: [f64; 2], q_slack: f64, on_line: f64) -> [f64; 2] {
+fn crossing<const AXIS: usize>(
+    p: [f64; 2],
+    p_slack: f64,
+    q: [f64; 2],
+    q_slack: f64,
+    on_line: f64,
+) -> [f64; 2] {
     let t = p_slack / (p_slack - q_slack);
     let mut point = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
     point[AXIS] = on_line;
@@ -88,7 +114,9 @@ fn crossing<const AXIS: usize>(p: [f64; 2], p_slack: f64, q: [f64; 2], q_slack: 
 }
 
 fn shoelace_area(polygon: &[[f64; 2]]) -> f64 {
-    let Some(&last) = polygon.last() else { return 0.0 };
+    let Some(&last) = polygon.last() else {
+        return 0.0;
+    };
     let mut prev = last;
     let mut twice_area = 0.0;
     for &cur in polygon {

@@ -45,7 +45,11 @@ impl PreparedBox {
 /// field or a negative size, see [`BevBox::is_valid`]), otherwise within
 /// `[0, min(area a, area b)]`. Symmetric to the bit.
 pub fn intersection_area(a: &BevBox, b: &BevBox) -> f64 {
-    prepared_intersection(&PreparedBox::new(a), &PreparedBox::new(b), &mut ClipScratch::new())
+    prepared_intersection(
+        &PreparedBox::new(a),
+        &PreparedBox::new(b),
+        &mut ClipScratch::new(),
+    )
 }
 
 /// Intersection over union of the two boxes' areas, always in `[0, 1]`, never NaN.
@@ -54,7 +58,11 @@ pub fn intersection_area(a: &BevBox, b: &BevBox) -> f64 {
 /// area (two degenerate boxes) or when the arithmetic overflows. Identical boxes give
 /// 1.0 to within rounding (1e-12), never more. Symmetric to the bit.
 pub fn iou(a: &BevBox, b: &BevBox) -> f64 {
-    prepared_iou(&PreparedBox::new(a), &PreparedBox::new(b), &mut ClipScratch::new())
+    prepared_iou(
+        &PreparedBox::new(a),
+        &PreparedBox::new(b),
+        &mut ClipScratch::new(),
+    )
 }
 
 pub(crate) fn prepared_iou(a: &PreparedBox, b: &PreparedBox, scratch: &mut ClipScratch) -> f64 {
@@ -72,7 +80,11 @@ pub(crate) fn prepared_iou(a: &PreparedBox, b: &PreparedBox, scratch: &mut ClipS
     }
 }
 
-pub(crate) fn prepared_intersection(a: &PreparedBox, b: &PreparedBox, scratch: &mut ClipScratch) -> f64 {
+pub(crate) fn prepared_intersection(
+    a: &PreparedBox,
+    b: &PreparedBox,
+    scratch: &mut ClipScratch,
+) -> f64 {
     if !a.valid || !b.valid {
         return 0.0;
     }
@@ -81,13 +93,19 @@ pub(crate) fn prepared_intersection(a: &PreparedBox, b: &PreparedBox, scratch: &
     if dx * dx + dy * dy > reach * reach {
         return 0.0;
     }
-    let (clipper, subject, dx, dy) =
-        if canonical_order(&a.source, &b.source) == Ordering::Greater { (b, a, -dx, -dy) } else { (a, b, dx, dy) };
+    let (clipper, subject, dx, dy) = if canonical_order(&a.source, &b.source) == Ordering::Greater {
+        (b, a, -dx, -dy)
+    } else {
+        (a, b, dx, dy)
+    };
     // Subject corners relative to the clipper's centre, rotated into its frame
     // (rotation keeps them counter-clockwise).
     let quad = subject.corner_offsets.map(|[ox, oy]| {
         let (px, py) = (dx + ox, dy + oy);
-        [px * clipper.cos + py * clipper.sin, py * clipper.cos - px * clipper.sin]
+        [
+            px * clipper.cos + py * clipper.sin,
+            py * clipper.cos - px * clipper.sin,
+        ]
     });
     let area = scratch.clipped_area(&quad, clipper.half_l, clipper.half_w);
     if area >= 0.0 {
@@ -120,7 +138,10 @@ mod tests {
         for yaw in [0.0, 0.3, FRAC_PI_2, PI, -2.9, 1e-9] {
             let b = BevBox::new(35.2, -12.7, yaw, 1.63, 3.88);
             let v = iou(&b, &b);
-            assert!(v <= 1.0 && (v - 1.0).abs() <= ROUNDING, "yaw {yaw}: iou {v}");
+            assert!(
+                v <= 1.0 && (v - 1.0).abs() <= ROUNDING,
+                "yaw {yaw}: iou {v}"
+            );
         }
     }
 

@@ -24,21 +24,34 @@ pub enum NmsError {
 /// `iou_threshold >= 0`; a negative threshold keeps only the first candidate.
 pub fn nms(boxes: &[BevBox], scores: &[f32], iou_threshold: f64) -> Result<Vec<usize>, NmsError> {
     if boxes.len() != scores.len() {
-        return Err(NmsError::LengthMismatch { boxes: boxes.len(), scores: scores.len() });
+        return Err(NmsError::LengthMismatch {
+            boxes: boxes.len(),
+            scores: scores.len(),
+        });
     }
     if iou_threshold.is_nan() {
         return Err(NmsError::NanThreshold);
     }
-    let mut order: Vec<(Reverse<u32>, usize)> =
-        scores.iter().enumerate().filter(|(_, s)| !s.is_nan()).map(|(i, &s)| (Reverse(score_key(s)), i)).collect();
+    let mut order: Vec<(Reverse<u32>, usize)> = scores
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| !s.is_nan())
+        .map(|(i, &s)| (Reverse(score_key(s)), i))
+        .collect();
     order.sort_unstable();
 
     let mut scratch = ClipScratch::new();
     let mut kept = Vec::new();
     let mut kept_boxes: Vec<PreparedBox> = Vec::new();
-    for (index, bbox) in order.into_iter().filter_map(|(_, i)| boxes.get(i).map(|b| (i, b))) {
+    for (index, bbox) in order
+        .into_iter()
+        .filter_map(|(_, i)| boxes.get(i).map(|b| (i, b)))
+    {
         let candidate = PreparedBox::new(bbox);
-        if kept_boxes.iter().all(|k| prepared_iou(k, &candidate, &mut scratch) <= iou_threshold) {
+        if kept_boxes
+            .iter()
+            .all(|k| prepared_iou(k, &candidate, &mut scratch) <= iou_threshold)
+        {
             kept.push(index);
             kept_boxes.push(candidate);
         }
@@ -68,21 +81,48 @@ mod tests {
     #[test]
     fn length_mismatch_is_an_error() {
         let err = nms(&[car(0.0, 0.0)], &[0.5, 0.4], 0.5).unwrap_err();
-        assert_eq!(err, NmsError::LengthMismatch { boxes: 1, scores: 2 });
+        assert_eq!(
+            err,
+            NmsError::LengthMismatch {
+                boxes: 1,
+                scores: 2
+            }
+        );
         assert_eq!(err.to_string(), "nms: 1 boxes but 2 scores");
     }
 
     #[test]
     fn nan_threshold_is_an_error() {
-        assert_eq!(nms(&[car(0.0, 0.0)], &[0.5], f64::NAN), Err(NmsError::NanThreshold));
+        assert_eq!(
+            nms(&[car(0.0, 0.0)], &[0.5], f64::NAN),
+            Err(NmsError::NanThreshold)
+        );
     }
 
     #[test]
     fn score_keys_order_like_the_scores() {
-        let ascending = [f32::NEG_INFINITY, -1e30, -1.0, -1e-40, -0.0, 0.0, 1e-40, 0.5, 1.0, f32::MAX, f32::INFINITY];
+        let ascending = [
+            f32::NEG_INFINITY,
+            -1e30,
+            -1.0,
+            -1e-40,
+            -0.0,
+            0.0,
+            1e-40,
+            0.5,
+            1.0,
+            f32::MAX,
+            f32::INFINITY,
+        ];
         for pair in ascending.windows(2) {
             let (a, b) = (score_key(pair[0]), score_key(pair[1]));
-            assert_eq!(a.cmp(&b), pair[0].partial_cmp(&pair[1]).unwrap(), "{} vs {}", pair[0], pair[1]);
+            assert_eq!(
+                a.cmp(&b),
+                pair[0].partial_cmp(&pair[1]).unwrap(),
+                "{} vs {}",
+                pair[0],
+                pair[1]
+            );
         }
     }
 
@@ -93,7 +133,12 @@ mod tests {
 
     #[test]
     fn nan_scores_are_dropped_and_ties_go_by_index() {
-        let boxes = [car(0.0, 0.0), car(10.0, 0.0), car(20.0, 0.0), car(30.0, 0.0)];
+        let boxes = [
+            car(0.0, 0.0),
+            car(10.0, 0.0),
+            car(20.0, 0.0),
+            car(30.0, 0.0),
+        ];
         let kept = nms(&boxes, &[0.5, f32::NAN, 0.9, 0.5], 0.5).unwrap();
         assert_eq!(kept, vec![2, 0, 3]);
     }

@@ -30,21 +30,34 @@ fn kept_boxes_are_exactly_the_greedy_survivors() {
             let context = format!("seed {seed}, threshold {threshold}");
             let mut is_kept = vec![false; boxes.len()];
             for pair in kept.windows(2) {
-                assert!(precedes(&scores, pair[0], pair[1]), "{context}: {} kept before {}", pair[0], pair[1]);
+                assert!(
+                    precedes(&scores, pair[0], pair[1]),
+                    "{context}: {} kept before {}",
+                    pair[0],
+                    pair[1]
+                );
             }
             for &i in &kept {
-                assert!(i < boxes.len() && !is_kept[i], "{context}: index {i} out of range or repeated");
+                assert!(
+                    i < boxes.len() && !is_kept[i],
+                    "{context}: index {i} out of range or repeated"
+                );
                 assert!(!scores[i].is_nan(), "{context}: kept NaN-scored {i}");
                 is_kept[i] = true;
             }
             for (a, &i) in kept.iter().enumerate() {
                 for &j in &kept[a + 1..] {
                     let v = iou(&boxes[i], &boxes[j]);
-                    assert!(v <= threshold, "{context}: kept {i} and {j} overlap with IoU {v}");
+                    assert!(
+                        v <= threshold,
+                        "{context}: kept {i} and {j} overlap with IoU {v}"
+                    );
                 }
             }
             for j in (0..boxes.len()).filter(|&j| !is_kept[j] && !scores[j].is_nan()) {
-                let suppressor = kept.iter().find(|&&i| precedes(&scores, i, j) && iou(&boxes[i], &boxes[j]) > threshold);
+                let suppressor = kept
+                    .iter()
+                    .find(|&&i| precedes(&scores, i, j) && iou(&boxes[i], &boxes[j]) > threshold);
                 assert!(suppressor.is_some(), "{context}: {j} dropped but no earlier kept box overlaps it by more than the threshold");
             }
         }

@@ -27,24 +27,44 @@ fn scenes() -> Vec<Scene> {
     scores[20] = 0.0;
     scores[21] = -0.0;
     scores[22] = f32::INFINITY;
-    scenes.push(Scene { name: "random scene", boxes, scores, thresholds: &[0.0, 0.1, 0.3, 0.5, 0.7] });
+    scenes.push(Scene {
+        name: "random scene",
+        boxes,
+        scores,
+        thresholds: &[0.0, 0.1, 0.3, 0.5, 0.7],
+    });
 
     let car = [BevBox::new(22.0, 4.0, 0.6, 1.7, 4.1)];
     let (boxes, scores) = clustered_scene(&mut rng, &car, 2000, 0.4);
-    scenes.push(Scene { name: "dense cluster, one car", boxes, scores, thresholds: &[0.0, 0.1, 0.3, 0.5, 0.7] });
+    scenes.push(Scene {
+        name: "dense cluster, one car",
+        boxes,
+        scores,
+        thresholds: &[0.0, 0.1, 0.3, 0.5, 0.7],
+    });
 
     // A parking row: three cars side by side, their candidates overlapping each other.
-    let row: Vec<BevBox> = (0..3).map(|k| BevBox::new(15.0, -6.0 + 2.0 * k as f64, 1.5, 1.7, 4.3)).collect();
+    let row: Vec<BevBox> = (0..3)
+        .map(|k| BevBox::new(15.0, -6.0 + 2.0 * k as f64, 1.5, 1.7, 4.3))
+        .collect();
     let (boxes, scores) = clustered_scene(&mut rng, &row, 2000, 0.3);
-    scenes.push(Scene { name: "dense cluster, parking row", boxes, scores, thresholds: &[0.0, 0.1, 0.5] });
+    scenes.push(Scene {
+        name: "dense cluster, parking row",
+        boxes,
+        scores,
+        thresholds: &[0.0, 0.1, 0.5],
+    });
     scenes
 }
 
 #[test]
 fn nms_keeps_the_same_indices_as_shapely() {
-    let Some(python) = pixor_testkit::python() else { return };
+    let Some(python) = pixor_testkit::python() else {
+        return;
+    };
     for (s, scene) in scenes().iter().enumerate() {
-        let input = write_candidates_csv(&format!("nms-scene-{s}.csv"), &scene.boxes, &scene.scores);
+        let input =
+            write_candidates_csv(&format!("nms-scene-{s}.csv"), &scene.boxes, &scene.scores);
         let mut args: Vec<std::ffi::OsString> = vec![input.clone().into_os_string()];
         for t in scene.thresholds {
             args.push("--threshold".into());
@@ -53,13 +73,23 @@ fn nms_keeps_the_same_indices_as_shapely() {
         let arg_refs: Vec<&OsStr> = args.iter().map(|a| a.as_os_str()).collect();
         let stdout = pixor_testkit::run_tool(&python, "nms_reference.py", &arg_refs);
         let lines: Vec<&str> = stdout.lines().collect();
-        assert_eq!(lines.len(), scene.thresholds.len(), "{}: one line per threshold", scene.name);
+        assert_eq!(
+            lines.len(),
+            scene.thresholds.len(),
+            "{}: one line per threshold",
+            scene.name
+        );
 
         for (&threshold, line) in scene.thresholds.iter().zip(lines) {
-            let want: Vec<usize> = line.split_whitespace().map(|v| v.parse().unwrap_or_else(|e| panic!("{line:?}: {e}"))).collect();
+            let want: Vec<usize> = line
+                .split_whitespace()
+                .map(|v| v.parse().unwrap_or_else(|e| panic!("{line:?}: {e}")))
+                .collect();
             let got = nms(&scene.boxes, &scene.scores, threshold).unwrap_or_else(|e| panic!("{e}"));
             if let Some(at) = (0..got.len().max(want.len())).find(|&k| got.get(k) != want.get(k)) {
-                let describe = |k: Option<&usize>| k.map(|&i| format!("{i} (score {:?}, {:?})", scene.scores[i], scene.boxes[i]));
+                let describe = |k: Option<&usize>| {
+                    k.map(|&i| format!("{i} (score {:?}, {:?})", scene.scores[i], scene.boxes[i]))
+                };
                 panic!(
                     "{} at threshold {threshold}: kept lists differ at position {at}: rust {:?} shapely {:?}\n  \
                      rust kept {}, shapely kept {}; IoU of the two: {:?}",
@@ -71,7 +101,12 @@ fn nms_keeps_the_same_indices_as_shapely() {
                     got.get(at).zip(want.get(at)).map(|(&a, &b)| iou(&scene.boxes[a], &scene.boxes[b])),
                 );
             }
-            eprintln!("{} at threshold {threshold}: {} of {} kept, same as shapely", scene.name, got.len(), scene.boxes.len());
+            eprintln!(
+                "{} at threshold {threshold}: {} of {} kept, same as shapely",
+                scene.name,
+                got.len(),
+                scene.boxes.len()
+            );
         }
         let _ = std::fs::remove_file(&input);
     }

@@ -29,29 +29,50 @@ const SHAPELY_PAIRS: usize = 2000;
 
 /// A box anywhere near a KITTI ROI, from 5 cm slivers to 10 m trucks.
 fn bev_box() -> impl Strategy<Value = BevBox> {
-    (-100.0..100.0f64, -100.0..100.0f64, -4.0 * PI..4.0 * PI, 0.05..10.0f64, 0.05..10.0f64)
+    (
+        -100.0..100.0f64,
+        -100.0..100.0f64,
+        -4.0 * PI..4.0 * PI,
+        0.05..10.0f64,
+        0.05..10.0f64,
+    )
         .prop_map(|(x, y, yaw, w, l)| BevBox::new(x, y, yaw, w, l))
 }
 
 /// A pair whose second centre lies within reach of the first (most such pairs overlap),
 /// and now and then an exact copy or a pure rotation about the same centre.
 fn near_pair() -> impl Strategy<Value = (BevBox, BevBox)> {
-    (bev_box(), -1.0..1.0f64, -1.0..1.0f64, -4.0 * PI..4.0 * PI, 0.05..10.0f64, 0.05..10.0f64, 0..8u8).prop_map(
-        |(a, fx, fy, yaw, w, l, kind)| match kind {
+    (
+        bev_box(),
+        -1.0..1.0f64,
+        -1.0..1.0f64,
+        -4.0 * PI..4.0 * PI,
+        0.05..10.0f64,
+        0.05..10.0f64,
+        0..8u8,
+    )
+        .prop_map(|(a, fx, fy, yaw, w, l, kind)| match kind {
             0 => (a, a),
             1 => (a, BevBox { yaw, ..a }),
             _ => {
                 let reach = a.circumradius() + 0.5 * w.hypot(l);
-                (a, BevBox::new(a.x + fx * reach, a.y + fy * reach, yaw, w, l))
+                (
+                    a,
+                    BevBox::new(a.x + fx * reach, a.y + fy * reach, yaw, w, l),
+                )
             }
-        },
-    )
+        })
 }
 
 /// `b` moved by the rigid motion "rotate by `turn` about the origin, then translate".
 fn moved(b: &BevBox, turn: f64, shift: [f64; 2]) -> BevBox {
     let (sin, cos) = turn.sin_cos();
-    BevBox { x: b.x * cos - b.y * sin + shift[0], y: b.x * sin + b.y * cos + shift[1], yaw: b.yaw + turn, ..*b }
+    BevBox {
+        x: b.x * cos - b.y * sin + shift[0],
+        y: b.x * sin + b.y * cos + shift[1],
+        yaw: b.yaw + turn,
+        ..*b
+    }
 }
 
 proptest! {
@@ -97,13 +118,25 @@ proptest! {
 
 #[test]
 fn iou_matches_shapely_on_pairs_drawn_by_the_strategies() {
-    let Some(python) = pixor_testkit::python() else { return };
+    let Some(python) = pixor_testkit::python() else {
+        return;
+    };
     // A fixed seed: the table is the same on every run, so a failure reproduces.
-    let mut runner = TestRunner::new_with_rng(Config::default(), TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]));
-    let strategy = (near_pair(), -PI..PI, prop::array::uniform2(-100.0..100.0f64));
+    let mut runner = TestRunner::new_with_rng(
+        Config::default(),
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
+    );
+    let strategy = (
+        near_pair(),
+        -PI..PI,
+        prop::array::uniform2(-100.0..100.0f64),
+    );
     let pairs: Vec<(BevBox, BevBox)> = (0..SHAPELY_PAIRS)
         .map(|k| {
-            let ((a, b), turn, shift) = strategy.new_tree(&mut runner).expect("strategy draws").current();
+            let ((a, b), turn, shift) = strategy
+                .new_tree(&mut runner)
+                .expect("strategy draws")
+                .current();
             // Every other pair moved rigidly, so the table also covers far-off, turned scenes.
             if k % 2 == 0 {
                 (a, b)
@@ -117,12 +150,28 @@ fn iou_matches_shapely_on_pairs_drawn_by_the_strategies() {
     pixor_testkit::run_tool(
         &python,
         "iou_reference.py",
-        &[input.as_os_str(), OsStr::new("--output"), output.as_os_str()],
+        &[
+            input.as_os_str(),
+            OsStr::new("--output"),
+            output.as_os_str(),
+        ],
     );
-    let text = std::fs::read_to_string(&output).unwrap_or_else(|e| panic!("{}: {e}", output.display()));
-    let reference: Vec<f64> =
-        text.lines().map(|l| l.trim().parse().unwrap_or_else(|e| panic!("{}: {l:?}: {e}", output.display()))).collect();
-    assert_eq!(reference.len(), pairs.len(), "{}: one IoU per pair", output.display());
+    let text =
+        std::fs::read_to_string(&output).unwrap_or_else(|e| panic!("{}: {e}", output.display()));
+    let reference: Vec<f64> = text
+        .lines()
+        .map(|l| {
+            l.trim()
+                .parse()
+                .unwrap_or_else(|e| panic!("{}: {l:?}: {e}", output.display()))
+        })
+        .collect();
+    assert_eq!(
+        reference.len(),
+        pairs.len(),
+        "{}: one IoU per pair",
+        output.display()
+    );
     let mut overlapping = 0;
     for (k, ((a, b), want)) in pairs.iter().zip(&reference).enumerate() {
         let got = iou(a, b);
@@ -144,9 +193,24 @@ fn iou_matches_shapely_on_pairs_drawn_by_the_strategies() {
 /// Candidates as a detector gives them: jittered copies of a few objects, so that
 /// suppression has work to do.
 fn clustered_boxes(max: usize) -> impl Strategy<Value = Vec<BevBox>> {
-    let object = (0.0..30.0f64, -15.0..15.0f64, -PI..PI, 1.4..2.0f64, 3.2..5.0f64);
-    let jitter = (-0.8..0.8f64, -0.8..0.8f64, -0.5..0.5f64, -0.3..0.3f64, -0.5..0.5f64);
-    (prop::collection::vec(object, 1..5), prop::collection::vec((any::<prop::sample::Index>(), jitter), 1..max))
+    let object = (
+        0.0..30.0f64,
+        -15.0..15.0f64,
+        -PI..PI,
+        1.4..2.0f64,
+        3.2..5.0f64,
+    );
+    let jitter = (
+        -0.8..0.8f64,
+        -0.8..0.8f64,
+        -0.5..0.5f64,
+        -0.3..0.3f64,
+        -0.5..0.5f64,
+    );
+    (
+        prop::collection::vec(object, 1..5),
+        prop::collection::vec((any::<prop::sample::Index>(), jitter), 1..max),
+    )
         .prop_map(|(objects, copies)| {
             copies
                 .into_iter()
@@ -160,7 +224,10 @@ fn clustered_boxes(max: usize) -> impl Strategy<Value = Vec<BevBox>> {
 
 /// Scores with many exact ties (multiples of 1/8), now and then NaN.
 fn tied_scores(len: usize) -> impl Strategy<Value = Vec<f32>> {
-    prop::collection::vec(prop_oneof![9 => (0..=8u8).prop_map(|k| f32::from(k) / 8.0), 1 => Just(f32::NAN)], len)
+    prop::collection::vec(
+        prop_oneof![9 => (0..=8u8).prop_map(|k| f32::from(k) / 8.0), 1 => Just(f32::NAN)],
+        len,
+    )
 }
 
 /// The visiting order NMS documents: descending score, ties by ascending index.
@@ -179,7 +246,9 @@ fn scene_with_ties() -> impl Strategy<Value = (Vec<BevBox>, Vec<f32>)> {
 fn scene_with_distinct_scores() -> impl Strategy<Value = (Vec<BevBox>, Vec<f32>)> {
     clustered_boxes(60).prop_flat_map(|boxes| {
         let len = boxes.len();
-        let scores: Vec<f32> = (0..len).map(|k| (k + 1) as f32 / (len + 1) as f32).collect();
+        let scores: Vec<f32> = (0..len)
+            .map(|k| (k + 1) as f32 / (len + 1) as f32)
+            .collect();
         (Just(boxes), Just(scores).prop_shuffle())
     })
 }

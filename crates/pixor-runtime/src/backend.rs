@@ -35,7 +35,11 @@ impl Backend {
 pub(crate) enum Runner {
     /// tract, with the first convolutions computed sparsely ahead of it when the graph
     /// allows ([`SparseStem`]); the stem's output tensor is reused frame after frame.
-    Tract { network: Network, stem: Option<Box<(SparseStem, Option<Tensor>)>>, fused_conv_units: usize },
+    Tract {
+        network: Network,
+        stem: Option<Box<(SparseStem, Option<Tensor>)>>,
+        fused_conv_units: usize,
+    },
     #[cfg(feature = "ort")]
     Onnxruntime(crate::onnxruntime::OrtNetwork),
 }
@@ -51,10 +55,19 @@ impl Runner {
     ) -> Result<Self, RuntimeError> {
         match backend {
             Backend::Tract => {
-                let stem = if plain_graph { None } else { SparseStem::from_model(model.0, config) };
+                let stem = if plain_graph {
+                    None
+                } else {
+                    SparseStem::from_model(model.0, config)
+                };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
-                let replaced = if plain_graph { crate::model::Replacements::default() } else { crate::model::Replacements::find(model.0) };
-                let (plan, fused_conv_units) = crate::model::tract_plan(model.0, config, path, start, &replaced)?;
+                let replaced = if plain_graph {
+                    crate::model::Replacements::default()
+                } else {
+                    crate::model::Replacements::find(model.0)
+                };
+                let (plan, fused_conv_units) =
+                    crate::model::tract_plan(model.0, config, path, start, &replaced)?;
                 let network = Network::new(plan, threads);
                 let stem = match stem {
                     Some(mut stem) => {
@@ -66,13 +79,26 @@ impl Runner {
                     }
                     None => None,
                 };
-                Ok(Runner::Tract { network, stem, fused_conv_units })
+                Ok(Runner::Tract {
+                    network,
+                    stem,
+                    fused_conv_units,
+                })
             }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {
                 let library = crate::onnxruntime::library_path(library.as_deref())?;
-                let network = crate::onnxruntime::OrtNetwork::new(model.1, &config.input_shape, threads, &library).map_err(|e| match e {
-                    RuntimeError::Network(reason) => RuntimeError::Model { path: path.display().to_string(), reason },
+                let network = crate::onnxruntime::OrtNetwork::new(
+                    model.1,
+                    &config.input_shape,
+                    threads,
+                    &library,
+                )
+                .map_err(|e| match e {
+                    RuntimeError::Network(reason) => RuntimeError::Model {
+                        path: path.display().to_string(),
+                        reason,
+                    },
                     other => other,
                 })?;
                 Ok(Runner::Onnxruntime(network))
@@ -80,7 +106,10 @@ impl Runner {
             #[cfg(not(feature = "ort"))]
             Backend::Onnxruntime { .. } => {
                 let _ = model;
-                Err(RuntimeError::Options("this build has no onnxruntime backend (pixor-runtime's cargo feature `ort`)".into()))
+                Err(RuntimeError::Options(
+                    "this build has no onnxruntime backend (pixor-runtime's cargo feature `ort`)"
+                        .into(),
+                ))
             }
         }
     }
@@ -88,7 +117,9 @@ impl Runner {
     /// How many of the graph's first layers run sparsely outside it (0: none).
     pub(crate) fn sparse_stem_layers(&self) -> usize {
         match self {
-            Runner::Tract { stem: Some(stem), .. } => stem.0.layers(),
+            Runner::Tract {
+                stem: Some(stem), ..
+            } => stem.0.layers(),
             _ => 0,
         }
     }
@@ -96,7 +127,9 @@ impl Runner {
     /// How many convolution units run as the runtime's fused nodes (0: none).
     pub(crate) fn fused_conv_units(&self) -> usize {
         match self {
-            Runner::Tract { fused_conv_units, .. } => *fused_conv_units,
+            Runner::Tract {
+                fused_conv_units, ..
+            } => *fused_conv_units,
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(_) => 0,
         }
@@ -109,10 +142,19 @@ impl Runner {
     }
 
     /// Runs on the dense `input`, handing it back for reuse.
-    pub(crate) fn run_dense(&mut self, input: Tensor) -> Result<(Tensor, NetworkOutput), RuntimeError> {
+    pub(crate) fn run_dense(
+        &mut self,
+        input: Tensor,
+    ) -> Result<(Tensor, NetworkOutput), RuntimeError> {
         match self {
-            Runner::Tract { network, stem: None, .. } => network.run(input),
-            Runner::Tract { stem: Some(_), .. } => Err(RuntimeError::Network("this network's sparse stem reads voxel columns, not a dense tensor".into())),
+            Runner::Tract {
+                network,
+                stem: None,
+                ..
+            } => network.run(input),
+            Runner::Tract { stem: Some(_), .. } => Err(RuntimeError::Network(
+                "this network's sparse stem reads voxel columns, not a dense tensor".into(),
+            )),
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(network) => {
                 let output = network.run(crate::network::plain_f32(&input))?;
@@ -122,19 +164,34 @@ impl Runner {
     }
 
     /// Runs on the voxelized `columns` (only when [`Self::reads_columns`]).
-    pub(crate) fn run_columns(&mut self, columns: &VoxelColumns) -> Result<NetworkOutput, RuntimeError> {
-        let Runner::Tract { network, stem: Some(stem), .. } = self else {
-            return Err(RuntimeError::Network("this network reads a dense tensor, not voxel columns".into()));
+    pub(crate) fn run_columns(
+        &mut self,
+        columns: &VoxelColumns,
+    ) -> Result<NetworkOutput, RuntimeError> {
+        let Runner::Tract {
+            network,
+            stem: Some(stem),
+            ..
+        } = self
+        else {
+            return Err(RuntimeError::Network(
+                "this network reads a dense tensor, not voxel columns".into(),
+            ));
         };
         let (stem, buffer) = &mut **stem;
         let fresh = buffer.is_none();
         let mut out = match buffer.take() {
             Some(t) => t,
-            None => Tensor::zero::<f32>(&stem.output_shape()).map_err(|e| RuntimeError::Network(format!("stem output: {e:#}")))?,
+            None => Tensor::zero::<f32>(&stem.output_shape())
+                .map_err(|e| RuntimeError::Network(format!("stem output: {e:#}")))?,
         };
         {
-            let mut view = out.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-            let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            let mut view = out
+                .try_as_plain_ram_mut()
+                .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+            let slice = view
+                .as_slice_mut::<f32>()
+                .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
             stem.run(columns, slice, fresh);
         }
         let (out, output) = network.run(out)?;

@@ -23,7 +23,10 @@ pub struct Decoder {
 
 impl Decoder {
     pub fn new(config: &DetectorConfig) -> Self {
-        Decoder { map: OutputMap::new(config), top_k: config.pre_nms_top_k }
+        Decoder {
+            map: OutputMap::new(config),
+            top_k: config.pre_nms_top_k,
+        }
     }
 
     pub fn cells(&self) -> usize {
@@ -34,7 +37,8 @@ impl Decoder {
     /// de-normalize (v·std + mean), θ = atan2(sin, cos), centre = the cell's reference
     /// point + (dx, dy), w and l = exp. Computed in f64.
     pub fn decode_cell(&self, cell: usize, reg: [f32; REG_CHANNELS]) -> BevBox {
-        let v: [f64; REG_CHANNELS] = std::array::from_fn(|i| reg[i] as f64 * self.map.std[i] + self.map.mean[i]);
+        let v: [f64; REG_CHANNELS] =
+            std::array::from_fn(|i| reg[i] as f64 * self.map.std[i] + self.map.mean[i]);
         let (row, col) = (cell / self.map.width, cell % self.map.width);
         let [ref_x, ref_y] = self.map.cell_reference(row, col);
         BevBox {
@@ -56,7 +60,12 @@ impl Decoder {
         if cls.len() < n || reg.len() < REG_CHANNELS * n {
             return;
         }
-        let mut passing: Vec<(usize, f32)> = cls[..n].iter().copied().enumerate().filter(|&(_, s)| s > threshold).collect();
+        let mut passing: Vec<(usize, f32)> = cls[..n]
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|&(_, s)| s > threshold)
+            .collect();
         let by_rank = |a: &(usize, f32), b: &(usize, f32)| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0));
         if passing.len() > self.top_k {
             passing.select_nth_unstable_by(self.top_k - 1, by_rank);
@@ -67,7 +76,9 @@ impl Decoder {
         out.extend(passing.into_iter().filter_map(|(cell, score)| {
             let values = std::array::from_fn(|c| reg[c * n + cell]);
             let bbox = self.decode_cell(cell, values);
-            let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l].iter().all(|v| v.is_finite());
+            let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l]
+                .iter()
+                .all(|v| v.is_finite());
             finite.then_some(Candidate { cell, score, bbox })
         }));
     }
@@ -81,9 +92,17 @@ pub(crate) fn tiny_test_config(anchor: pixor_config::CellAnchor) -> DetectorConf
     DetectorConfig {
         format_version: FORMAT_VERSION,
         profile: "tiny".into(),
-        roi: Roi { x: [0.0, 1.2], y: [-0.4, 0.4], z: [-2.5, 1.0] },
+        roi: Roi {
+            x: [0.0, 1.2],
+            y: [-0.4, 0.4],
+            z: [-2.5, 1.0],
+        },
         resolution: Resolution { xy: 0.1, z: 0.1 },
-        channels: ChannelLayout { height_slices: 35, out_of_range: OutOfRange::Drop }.names(),
+        channels: ChannelLayout {
+            height_slices: 35,
+            out_of_range: OutOfRange::Drop,
+        }
+        .names(),
         input_shape: [1, 36, 8, 12],
         output_stride: 4,
         target_mean: [0.0, 0.0, 0.0, 0.0, 1.0, 2.0],
@@ -119,13 +138,22 @@ mod tests {
         assert_eq!(out.iter().map(|c| c.cell).collect::<Vec<_>>(), [1, 4]);
         let b = out[1].bbox;
         let (cx, cy) = (0.4 * 1.5, -0.4 + 0.4 * 1.5);
-        assert!((b.x - (cx + 0.1)).abs() < 1e-6 && (b.y - (cy - 0.2)).abs() < 1e-6, "{b:?}");
+        assert!(
+            (b.x - (cx + 0.1)).abs() < 1e-6 && (b.y - (cy - 0.2)).abs() < 1e-6,
+            "{b:?}"
+        );
         assert!((b.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
-        assert!((b.w - 1f64.exp()).abs() < 1e-6 && (b.l - 3f64.exp()).abs() < 1e-5, "{b:?}");
+        assert!(
+            (b.w - 1f64.exp()).abs() < 1e-6 && (b.l - 3f64.exp()).abs() < 1e-5,
+            "{b:?}"
+        );
 
         Decoder::new(&config(CellAnchor::Corner)).decode(&cls, &reg, 0.5, &mut out);
         let b = out[1].bbox;
-        assert!((b.x - (0.4 + 0.1)).abs() < 1e-6 && (b.y - (-0.4 + 0.4 - 0.2)).abs() < 1e-6, "{b:?}");
+        assert!(
+            (b.x - (0.4 + 0.1)).abs() < 1e-6 && (b.y - (-0.4 + 0.4 - 0.2)).abs() < 1e-6,
+            "{b:?}"
+        );
     }
 
     #[test]

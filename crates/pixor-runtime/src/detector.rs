@@ -9,8 +9,8 @@ use pixor_config::DetectorConfig;
 use pixor_geometry::BevBox;
 use tract_onnx::prelude::*;
 
-use crate::decode::{Candidate, Decoder};
 use crate::backend::{Backend, Runner};
+use crate::decode::{Candidate, Decoder};
 use crate::network::NetworkOutput;
 use crate::voxelize::{VoxelStats, Voxelizer};
 use crate::RuntimeError;
@@ -29,7 +29,13 @@ pub struct Detection {
 
 impl Detection {
     pub fn bev_box(&self) -> BevBox {
-        BevBox { x: self.x, y: self.y, yaw: self.yaw, w: self.w, l: self.l }
+        BevBox {
+            x: self.x,
+            y: self.y,
+            yaw: self.yaw,
+            w: self.w,
+            l: self.l,
+        }
     }
 }
 
@@ -94,28 +100,53 @@ impl Detector {
     }
 
     /// As [`Self::load`], from the model's bytes; `path` names it in errors.
-    pub fn from_bytes(bytes: &[u8], path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+    pub fn from_bytes(
+        bytes: &[u8],
+        path: &Path,
+        options: &DetectorOptions,
+    ) -> Result<Self, RuntimeError> {
         // Before the model: a mistyped kernel override is the caller's error, not the file's.
         crate::environment::check()?;
         let (config, proto) = crate::model::check_bytes(bytes, path)?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
-        for (name, v) in [("score threshold", score_threshold), ("NMS IoU threshold", nms_iou)] {
+        for (name, v) in [
+            ("score threshold", score_threshold),
+            ("NMS IoU threshold", nms_iou),
+        ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(RuntimeError::Options(format!("the {name} {v} is not in [0, 1]")));
+                return Err(RuntimeError::Options(format!(
+                    "the {name} {v} is not in [0, 1]"
+                )));
             }
         }
         // The input tensor must fit in memory, or tract's optimizer itself may fail an
         // allocation for a grid-sized constant, which it does by panicking: probe first.
         let input_floats: usize = config.input_shape.iter().product();
-        Vec::<f32>::new().try_reserve_exact(input_floats).map_err(|e| RuntimeError::Model {
-            path: path.display().to_string(),
-            reason: format!("cannot allocate the {:?} input tensor ({} MiB): {e}", config.input_shape, input_floats / (1 << 18)),
-        })?;
+        Vec::<f32>::new()
+            .try_reserve_exact(input_floats)
+            .map_err(|e| RuntimeError::Model {
+                path: path.display().to_string(),
+                reason: format!(
+                    "cannot allocate the {:?} input tensor ({} MiB): {e}",
+                    config.input_shape,
+                    input_floats / (1 << 18)
+                ),
+            })?;
         // The network next: a graph that cannot take the configured input is refused
         // before the voxelizer allocates its per-cell scratch for that grid.
-        let network = Runner::new(&options.backend, (&proto, bytes), &config, options.threads.max(1), options.plain_graph, path)?;
-        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model { path: path.display().to_string(), reason: e.to_string() })?;
+        let network = Runner::new(
+            &options.backend,
+            (&proto, bytes),
+            &config,
+            options.threads.max(1),
+            options.plain_graph,
+            path,
+        )?;
+        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
         let decoder = Decoder::new(&config);
         let nms_iou = nms_iou as f64;
         let threads = options.threads.max(1);
@@ -124,7 +155,18 @@ impl Detector {
             .thread_name(|i| format!("pixor-{i}"))
             .build()
             .map_err(|e| RuntimeError::Options(format!("cannot start {threads} thread(s): {e}")))?;
-        Ok(Detector { voxelizer, network, decoder, bev: None, has_columns: false, score_threshold, nms_iou, candidates: Vec::new(), config, pool: Arc::new(pool) })
+        Ok(Detector {
+            voxelizer,
+            network,
+            decoder,
+            bev: None,
+            has_columns: false,
+            score_threshold,
+            nms_iou,
+            candidates: Vec::new(),
+            config,
+            pool: Arc::new(pool),
+        })
     }
 
     pub fn config(&self) -> &DetectorConfig {
@@ -164,7 +206,9 @@ impl Detector {
                 Cow::Owned(bev)
             })
         } else {
-            self.bev.as_ref().map(|t| Cow::Borrowed(crate::network::plain_f32(t)))
+            self.bev
+                .as_ref()
+                .map(|t| Cow::Borrowed(crate::network::plain_f32(t)))
         }
     }
 
@@ -173,7 +217,8 @@ impl Detector {
     fn input_buffer(&mut self) -> Result<Tensor, RuntimeError> {
         match self.bev.take() {
             Some(t) => Ok(t),
-            None => Tensor::zero::<f32>(&self.config.input_shape).map_err(|e| RuntimeError::Network(format!("{e:#}"))),
+            None => Tensor::zero::<f32>(&self.config.input_shape)
+                .map_err(|e| RuntimeError::Network(format!("{e:#}"))),
         }
     }
 
@@ -183,24 +228,38 @@ impl Detector {
     }
 
     /// As [`Self::detect`], also returning the network's output maps.
-    pub fn detect_with_maps(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
+    pub fn detect_with_maps(
+        &mut self,
+        points: &[[f32; 4]],
+    ) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
         let pool = Arc::clone(&self.pool);
         pool.install(|| self.detect_in_pool(points))
     }
 
-    fn detect_in_pool(&mut self, points: &[[f32; 4]]) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
+    fn detect_in_pool(
+        &mut self,
+        points: &[[f32; 4]],
+    ) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
         let t0 = Instant::now();
         let (voxel_stats, t1, maps) = if self.network.reads_columns() {
             self.has_columns = false;
             let stats = self.voxelizer.voxelize_columns(points)?;
             self.has_columns = true;
             let t1 = Instant::now();
-            (stats, t1, self.network.run_columns(&self.voxelizer.columns())?)
+            (
+                stats,
+                t1,
+                self.network.run_columns(&self.voxelizer.columns())?,
+            )
         } else {
             let mut bev = self.input_buffer()?;
             let stats = {
-                let mut view = bev.try_as_plain_ram_mut().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-                let slice = view.as_slice_mut::<f32>().map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                let mut view = bev
+                    .try_as_plain_ram_mut()
+                    .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
+                let slice = view
+                    .as_slice_mut::<f32>()
+                    .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
                 self.voxelizer.voxelize(points, slice)?
             };
             let t1 = Instant::now();
@@ -209,19 +268,44 @@ impl Detector {
             (stats, t1, maps)
         };
         let t2 = Instant::now();
-        self.decoder.decode(maps.cls(), maps.reg(), self.score_threshold, &mut self.candidates);
+        self.decoder.decode(
+            maps.cls(),
+            maps.reg(),
+            self.score_threshold,
+            &mut self.candidates,
+        );
         let boxes: Vec<BevBox> = self.candidates.iter().map(|c| c.bbox).collect();
         let scores: Vec<f32> = self.candidates.iter().map(|c| c.score).collect();
-        let kept = pixor_geometry::nms(&boxes, &scores, self.nms_iou).map_err(|e| RuntimeError::Network(e.to_string()))?;
+        let kept = pixor_geometry::nms(&boxes, &scores, self.nms_iou)
+            .map_err(|e| RuntimeError::Network(e.to_string()))?;
         let detections = kept
             .into_iter()
             .map(|i| {
                 let c = &self.candidates[i];
-                Detection { x: c.bbox.x, y: c.bbox.y, yaw: c.bbox.yaw, w: c.bbox.w, l: c.bbox.l, score: c.score }
+                Detection {
+                    x: c.bbox.x,
+                    y: c.bbox.y,
+                    yaw: c.bbox.yaw,
+                    w: c.bbox.w,
+                    l: c.bbox.l,
+                    score: c.score,
+                }
             })
             .collect();
         let t3 = Instant::now();
-        let timings = StageTimings { voxelize: t1 - t0, network: t2 - t1, decode_nms: t3 - t2 };
-        Ok((FrameResult { detections, voxel_stats, timings, candidates: self.candidates.len() }, maps))
+        let timings = StageTimings {
+            voxelize: t1 - t0,
+            network: t2 - t1,
+            decode_nms: t3 - t2,
+        };
+        Ok((
+            FrameResult {
+                detections,
+                voxel_stats,
+                timings,
+                candidates: self.candidates.len(),
+            },
+            maps,
+        ))
     }
 }

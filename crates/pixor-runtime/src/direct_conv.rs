@@ -76,7 +76,8 @@ pub(crate) struct ConvGeometry {
 impl ConvGeometry {
     /// ONNX's output size: floor((n + 2·pad − kernel) / stride) + 1 per axis.
     pub fn output_grid(&self, (rows, columns): (usize, usize)) -> (usize, usize) {
-        let along = |n: usize| (n + 2 * (self.kernel / 2)).saturating_sub(self.kernel) / self.stride + 1;
+        let along =
+            |n: usize| (n + 2 * (self.kernel / 2)).saturating_sub(self.kernel) / self.stride + 1;
         (along(rows), along(columns))
     }
 }
@@ -94,7 +95,10 @@ pub(crate) struct DirectConv {
 /// Bit for bit, so that NaN weights compare equal to themselves (tract compares ops).
 impl PartialEq for DirectConv {
     fn eq(&self, other: &Self) -> bool {
-        self.geometry == other.geometry && self.relu == other.relu && same_bits(&self.packed, &other.packed) && same_bits(&self.bias, &other.bias)
+        self.geometry == other.geometry
+            && self.relu == other.relu
+            && same_bits(&self.packed, &other.packed)
+            && same_bits(&self.bias, &other.bias)
     }
 }
 
@@ -110,8 +114,18 @@ pub(crate) struct Grids {
 impl DirectConv {
     /// `weights` is ONNX's `[out][in][ky][kx]`. `None` when the shapes do not suit the
     /// kernel (kernel other than 1 or 3, stride other than 1 or 2, lengths that disagree).
-    pub fn new(geometry: ConvGeometry, weights: &[f32], bias: &[f32], relu: bool) -> Option<DirectConv> {
-        let ConvGeometry { in_channels, out_channels, kernel, stride } = geometry;
+    pub fn new(
+        geometry: ConvGeometry,
+        weights: &[f32],
+        bias: &[f32],
+        relu: bool,
+    ) -> Option<DirectConv> {
+        let ConvGeometry {
+            in_channels,
+            out_channels,
+            kernel,
+            stride,
+        } = geometry;
         let taps = kernel * kernel;
         let fits = matches!(kernel, 1 | 3)
             && matches!(stride, 1 | 2)
@@ -127,51 +141,101 @@ impl DirectConv {
         for o in 0..out_channels {
             for step in 0..in_channels * taps {
                 let (block, lane) = (o / CHANNELS, o % CHANNELS);
-                packed[(block * in_channels * taps + step) * CHANNELS + lane] = weights[o * in_channels * taps + step];
+                packed[(block * in_channels * taps + step) * CHANNELS + lane] =
+                    weights[o * in_channels * taps + step];
             }
         }
         let mut padded_bias = bias.to_vec();
         padded_bias.resize(blocks * CHANNELS, 0.0);
-        Some(DirectConv { geometry, packed, bias: padded_bias, relu })
+        Some(DirectConv {
+            geometry,
+            packed,
+            bias: padded_bias,
+            relu,
+        })
     }
 
     /// Computes the whole output (`out_channels ×` [`ConvGeometry::output_grid`]) of an
     /// input of `in_channels × rows × columns`, on `threads` threads of the current rayon
     /// pool. Panics if a slice's length disagrees with the geometry or the CPU lacks
     /// AVX-512 (callers check [`available`] when they build it).
-    pub fn run(&self, input: (usize, usize), x: &[f32], residual: Option<&[f32]>, out: &mut [f32], threads: usize) {
+    pub fn run(
+        &self,
+        input: (usize, usize),
+        x: &[f32],
+        residual: Option<&[f32]>,
+        out: &mut [f32],
+        threads: usize,
+    ) {
         let g = self.geometry;
         let (out_rows, out_columns) = g.output_grid(input);
         let (in_plane, out_plane) = (input.0 * input.1, out_rows * out_columns);
-        assert!(x.len() == g.in_channels * in_plane, "direct conv: input of {} floats for {g:?} over {input:?}", x.len());
-        assert!(out.len() == g.out_channels * out_plane, "direct conv: output of {} floats for {g:?} over {input:?}", out.len());
+        assert!(
+            x.len() == g.in_channels * in_plane,
+            "direct conv: input of {} floats for {g:?} over {input:?}",
+            x.len()
+        );
+        assert!(
+            out.len() == g.out_channels * out_plane,
+            "direct conv: output of {} floats for {g:?} over {input:?}",
+            out.len()
+        );
         if let Some(r) = residual {
-            assert!(r.len() == out.len(), "direct conv: residual of {} floats, output {}", r.len(), out.len());
+            assert!(
+                r.len() == out.len(),
+                "direct conv: residual of {} floats, output {}",
+                r.len(),
+                out.len()
+            );
         }
         assert!(cpu_has_avx512(), "direct conv needs AVX-512");
         // A 1×1 at stride 1 has no row structure: its pixels are one long row.
         let grids = if g.kernel == 1 && g.stride == 1 {
-            Grids { in_rows: 1, in_columns: in_plane, out_rows: 1, out_columns: out_plane }
+            Grids {
+                in_rows: 1,
+                in_columns: in_plane,
+                out_rows: 1,
+                out_columns: out_plane,
+            }
         } else {
-            Grids { in_rows: input.0, in_columns: input.1, out_rows, out_columns }
+            Grids {
+                in_rows: input.0,
+                in_columns: input.1,
+                out_rows,
+                out_columns,
+            }
         };
         let pieces = if grids.out_rows == 1 {
             let columns = grids.out_columns;
             let chunk = columns.div_ceil(threads.max(1) * 4).div_ceil(TILE).max(1) * TILE;
-            (0..columns).step_by(chunk).map(|s| (0..1, s..columns.min(s + chunk))).collect::<Vec<_>>()
+            (0..columns)
+                .step_by(chunk)
+                .map(|s| (0..1, s..columns.min(s + chunk)))
+                .collect::<Vec<_>>()
         } else {
-            row_pieces(grids.out_rows, threads).into_iter().map(|rows| (rows, 0..grids.out_columns)).collect()
+            row_pieces(grids.out_rows, threads)
+                .into_iter()
+                .map(|rows| (rows, 0..grids.out_columns))
+                .collect()
         };
         // A strided 1×1 reads one input pixel in two: each chunk's are copied out once
         // (every channel block would otherwise pick them out again, two loads and a
         // permute a vector) and the tiles run as a stride-1 1×1 over the copy.
         let subsample = g.kernel == 1 && g.stride == 2;
-        let input_rows = if subsample { g.in_channels } else { g.in_channels * g.kernel * g.stride };
+        let input_rows = if subsample {
+            g.in_channels
+        } else {
+            g.in_channels * g.kernel * g.stride
+        };
         let chunk_pixels = (CHUNK_INPUT_BYTES / (input_rows * 4) / TILE).max(1) * TILE;
         let out_ptr = SharedOut(out.as_mut_ptr());
         let work = |(rows_range, cols): (Range<usize>, Range<usize>)| {
             let out_ptr = &out_ptr;
-            let mut chunk_input = if subsample { vec![0.0f32; g.in_channels * chunk_pixels] } else { Vec::new() };
+            let mut chunk_input = if subsample {
+                vec![0.0f32; g.in_channels * chunk_pixels]
+            } else {
+                Vec::new()
+            };
             for y in rows_range {
                 // Channel block outside the tiles of a chunk: the tiles write 8 output
                 // planes at a time (96 concurrent write streams defeated the
@@ -182,9 +246,23 @@ impl DirectConv {
                         // SAFETY: AVX-512 checked above; the reads are of row 2y of each
                         // input plane, masked to its columns, and the writes the first
                         // `chunk_end - chunk` floats of each channel's stretch.
-                        unsafe { subsample::even_pixels(x, grids, 2 * y, 2 * chunk, chunk_end - chunk, &mut chunk_input, chunk_pixels) };
+                        unsafe {
+                            subsample::even_pixels(
+                                x,
+                                grids,
+                                2 * y,
+                                2 * chunk,
+                                chunk_end - chunk,
+                                &mut chunk_input,
+                                chunk_pixels,
+                            )
+                        };
                     }
-                    let chunk_grids = Grids { in_rows: 1, in_columns: chunk_pixels, ..grids };
+                    let chunk_grids = Grids {
+                        in_rows: 1,
+                        in_columns: chunk_pixels,
+                        ..grids
+                    };
                     for block in 0..g.out_channels.div_ceil(CHANNELS) {
                         for x0 in (chunk..chunk_end).step_by(TILE) {
                             let width = TILE.min(chunk_end - x0);
@@ -202,13 +280,44 @@ impl DirectConv {
                             // (the header's 175 columns end in a tile of 31: 2 vectors, not 3).
                             unsafe {
                                 let at = (y, x0);
-                                let (input, input_grids, input_at) = if subsample { (&chunk_input[..], chunk_grids, (0, x0 - chunk)) } else { (x, grids, at) };
+                                let (input, input_grids, input_at) = if subsample {
+                                    (&chunk_input[..], chunk_grids, (0, x0 - chunk))
+                                } else {
+                                    (x, grids, at)
+                                };
                                 macro_rules! tile {
                                     ($k:literal, $s:literal) => {
                                         match width.div_ceil(LANES) {
-                                            1 => self.tile::<$k, $s, 1>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
-                                            2 => self.tile::<$k, $s, 2>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
-                                            _ => self.tile::<$k, $s, VECTORS>(input, residual, out_ptr.0, input_grids, block, at, input_at, width),
+                                            1 => self.tile::<$k, $s, 1>(
+                                                input,
+                                                residual,
+                                                out_ptr.0,
+                                                input_grids,
+                                                block,
+                                                at,
+                                                input_at,
+                                                width,
+                                            ),
+                                            2 => self.tile::<$k, $s, 2>(
+                                                input,
+                                                residual,
+                                                out_ptr.0,
+                                                input_grids,
+                                                block,
+                                                at,
+                                                input_at,
+                                                width,
+                                            ),
+                                            _ => self.tile::<$k, $s, VECTORS>(
+                                                input,
+                                                residual,
+                                                out_ptr.0,
+                                                input_grids,
+                                                block,
+                                                at,
+                                                input_at,
+                                                width,
+                                            ),
                                         }
                                     };
                                 }
@@ -216,7 +325,9 @@ impl DirectConv {
                                     (1, 1) | (1, 2) => tile!(1, 1),
                                     (3, 1) => tile!(3, 1),
                                     (3, 2) => tile!(3, 2),
-                                    _ => unreachable!("DirectConv::new takes kernels 1 and 3, strides 1 and 2"),
+                                    _ => unreachable!(
+                                        "DirectConv::new takes kernels 1 and 3, strides 1 and 2"
+                                    ),
                                 }
                             };
                         }
@@ -233,11 +344,24 @@ impl DirectConv {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize, const V: usize>(&self, x: &[f32], residual: Option<&[f32]>, out: *mut f32, grids: Grids, block: usize, (y, x0): (usize, usize), (y_in, x0_in): (usize, usize), width: usize) {
+    unsafe fn tile<const K: usize, const S: usize, const V: usize>(
+        &self,
+        x: &[f32],
+        residual: Option<&[f32]>,
+        out: *mut f32,
+        grids: Grids,
+        block: usize,
+        (y, x0): (usize, usize),
+        (y_in, x0_in): (usize, usize),
+        width: usize,
+    ) {
         use std::arch::x86_64::*;
         let g = self.geometry;
         // A strided 1×1 runs as a stride-1 one over its chunk's copy.
-        debug_assert!(g.kernel == K && (g.stride == S || (K, S) == (1, 1)), "tile::<{K}, {S}> for {g:?}");
+        debug_assert!(
+            g.kernel == K && (g.stride == S || (K, S) == (1, 1)),
+            "tile::<{K}, {S}> for {g:?}"
+        );
         let (k, s) = (K, S);
         let pad = (k / 2) as isize;
         let in_plane = grids.in_rows * grids.in_columns;
@@ -258,7 +382,10 @@ impl DirectConv {
                 if s == 1 {
                     load_masks[v][kx] = [out_masks[v] & lanes_within(first, in_end), 0];
                 } else {
-                    load_masks[v][kx] = [lanes_within(first, in_end), lanes_within(first + LANES as isize, in_end)];
+                    load_masks[v][kx] = [
+                        lanes_within(first, in_end),
+                        lanes_within(first + LANES as isize, in_end),
+                    ];
                 }
             }
         }
@@ -271,7 +398,10 @@ impl DirectConv {
                 *a = b;
             }
         }
-        let weights = self.packed.as_ptr().add(block * g.in_channels * taps * CHANNELS);
+        let weights = self
+            .packed
+            .as_ptr()
+            .add(block * g.in_channels * taps * CHANNELS);
         let xp = x.as_ptr();
         let prefetch = block == 0 && k == 1;
         // One input channel's taps into the accumulators.
@@ -289,7 +419,9 @@ impl DirectConv {
                         // pass (the others find them in cache): with up to 192 channel planes
                         // read at once the hardware prefetchers lose track.
                         for v in 0..V * s {
-                            let ahead = row + first_column[0][0] + (s * V * LANES * PREFETCH_TILES + v * LANES) as isize;
+                            let ahead = row
+                                + first_column[0][0]
+                                + (s * V * LANES * PREFETCH_TILES + v * LANES) as isize;
                             _mm_prefetch::<_MM_HINT_T0>(xp.wrapping_offset(ahead) as *const i8);
                         }
                     }
@@ -322,7 +454,11 @@ impl DirectConv {
         // A 1×1 tile does one channel's 24 multiply-adds per step: in groups of
         // CHANNEL_UNROLL the loop's own instructions weigh less (192→48 over 200×175 in
         // isolation: 81–106 against 125 GFLOP/s). A 3×3's nine taps already amortize it.
-        let whole = if k == 1 { g.in_channels - g.in_channels % CHANNEL_UNROLL } else { 0 };
+        let whole = if k == 1 {
+            g.in_channels - g.in_channels % CHANNEL_UNROLL
+        } else {
+            0
+        };
         let mut c0 = 0;
         while c0 < whole {
             for u in 0..CHANNEL_UNROLL {
@@ -349,7 +485,10 @@ impl DirectConv {
                 _mm_prefetch::<_MM_HINT_T0>(out.wrapping_add(ahead) as *const i8);
                 if let Some(r) = residual {
                     _mm_prefetch::<_MM_HINT_T0>(r.as_ptr().wrapping_add(ahead) as *const i8);
-                    value = _mm512_add_ps(value, _mm512_maskz_loadu_ps(out_masks[v], r.as_ptr().wrapping_add(at)));
+                    value = _mm512_add_ps(
+                        value,
+                        _mm512_maskz_loadu_ps(out_masks[v], r.as_ptr().wrapping_add(at)),
+                    );
                 }
                 if self.relu {
                     value = _mm512_max_ps(value, zero);
@@ -361,7 +500,17 @@ impl DirectConv {
 
     #[cfg(not(target_arch = "x86_64"))]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const K: usize, const S: usize, const V: usize>(&self, _: &[f32], _: Option<&[f32]>, _: *mut f32, _: Grids, _: usize, _: (usize, usize), _: (usize, usize), _: usize) {
+    unsafe fn tile<const K: usize, const S: usize, const V: usize>(
+        &self,
+        _: &[f32],
+        _: Option<&[f32]>,
+        _: *mut f32,
+        _: Grids,
+        _: usize,
+        _: (usize, usize),
+        _: (usize, usize),
+        _: usize,
+    ) {
         unreachable!("cpu_has_avx512() is false off x86_64")
     }
 }
@@ -382,11 +531,18 @@ pub(crate) fn same_bits(a: &[f32], b: &[f32]) -> bool {
 /// Output rows split into about four pieces a thread, for the pool to balance.
 pub(crate) fn row_pieces(rows: usize, threads: usize) -> Vec<Range<usize>> {
     let per = rows.div_ceil(threads.max(1) * 4).max(1);
-    (0..rows).step_by(per).map(|s| s..rows.min(s + per)).collect()
+    (0..rows)
+        .step_by(per)
+        .map(|s| s..rows.min(s + per))
+        .collect()
 }
 
 /// Runs `work` on each piece: on the current rayon pool's threads, or in turn for one.
-pub(crate) fn for_each_piece<T: Send>(pieces: Vec<T>, threads: usize, work: impl Fn(T) + Sync + Send) {
+pub(crate) fn for_each_piece<T: Send>(
+    pieces: Vec<T>,
+    threads: usize,
+    work: impl Fn(T) + Sync + Send,
+) {
     if threads <= 1 {
         pieces.into_iter().for_each(work);
     } else {

@@ -41,7 +41,8 @@ pub(crate) struct DirectDeconv {
 /// Bit for bit, so that NaN weights compare equal to themselves (tract compares ops).
 impl PartialEq for DirectDeconv {
     fn eq(&self, other: &Self) -> bool {
-        (self.in_channels, self.out_channels, self.output_padding) == (other.in_channels, other.out_channels, other.output_padding)
+        (self.in_channels, self.out_channels, self.output_padding)
+            == (other.in_channels, other.out_channels, other.output_padding)
             && same_bits(&self.packed, &other.packed)
             && same_bits(&self.bias, &other.bias)
     }
@@ -52,7 +53,13 @@ impl Eq for DirectDeconv {}
 impl DirectDeconv {
     /// `weights` is ONNX's `[in][out][3][3]`. `None` when the lengths disagree or an
     /// output padding is not 0 or 1.
-    pub fn new(in_channels: usize, out_channels: usize, weights: &[f32], bias: &[f32], output_padding: [usize; 2]) -> Option<DirectDeconv> {
+    pub fn new(
+        in_channels: usize,
+        out_channels: usize,
+        weights: &[f32],
+        bias: &[f32],
+        output_padding: [usize; 2],
+    ) -> Option<DirectDeconv> {
         let fits = in_channels > 0
             && out_channels > 0
             && weights.len() == in_channels * out_channels * 9
@@ -67,19 +74,29 @@ impl DirectDeconv {
             for o in 0..out_channels {
                 for tap in 0..9 {
                     let (block, lane) = (o / CHANNELS, o % CHANNELS);
-                    packed[((block * in_channels + i) * 9 + tap) * CHANNELS + lane] = weights[(i * out_channels + o) * 9 + tap];
+                    packed[((block * in_channels + i) * 9 + tap) * CHANNELS + lane] =
+                        weights[(i * out_channels + o) * 9 + tap];
                 }
             }
         }
         let mut padded_bias = bias.to_vec();
         padded_bias.resize(blocks * CHANNELS, 0.0);
-        Some(DirectDeconv { in_channels, out_channels, output_padding, packed, bias: padded_bias })
+        Some(DirectDeconv {
+            in_channels,
+            out_channels,
+            output_padding,
+            packed,
+            bias: padded_bias,
+        })
     }
 
     /// ONNX's output size for an input of `(rows, columns)`: `2 n - 1 + output_padding`.
     pub fn output_grid(&self, (rows, columns): (usize, usize)) -> (usize, usize) {
         let along = |n: usize, pad: usize| (2 * n).saturating_sub(1) + pad;
-        (along(rows, self.output_padding[0]), along(columns, self.output_padding[1]))
+        (
+            along(rows, self.output_padding[0]),
+            along(columns, self.output_padding[1]),
+        )
     }
 
     pub fn in_channels(&self) -> usize {
@@ -96,13 +113,35 @@ impl DirectDeconv {
     /// [`crate::direct_conv::available`]).
     pub fn run(&self, input: (usize, usize), x: &[f32], out: &mut [f32], threads: usize) {
         let (out_rows, out_columns) = self.output_grid(input);
-        assert!(x.len() == self.in_channels * input.0 * input.1, "direct deconv: input of {} floats for {} channels over {input:?}", x.len(), self.in_channels);
-        assert!(out.len() == self.out_channels * out_rows * out_columns, "direct deconv: output of {} floats for {} channels over {:?}", out.len(), self.out_channels, (out_rows, out_columns));
-        assert!(input.0 > 0 && input.1 > 0, "direct deconv: an empty input {input:?}");
-        assert!(crate::direct_conv::cpu_has_avx512(), "direct deconv needs AVX-512");
+        assert!(
+            x.len() == self.in_channels * input.0 * input.1,
+            "direct deconv: input of {} floats for {} channels over {input:?}",
+            x.len(),
+            self.in_channels
+        );
+        assert!(
+            out.len() == self.out_channels * out_rows * out_columns,
+            "direct deconv: output of {} floats for {} channels over {:?}",
+            out.len(),
+            self.out_channels,
+            (out_rows, out_columns)
+        );
+        assert!(
+            input.0 > 0 && input.1 > 0,
+            "direct deconv: an empty input {input:?}"
+        );
+        assert!(
+            crate::direct_conv::cpu_has_avx512(),
+            "direct deconv needs AVX-512"
+        );
         let pieces = row_pieces(out_rows, threads);
         let out_ptr = SharedOut(out.as_mut_ptr());
-        let grids = Grids { in_rows: input.0, in_columns: input.1, out_rows, out_columns };
+        let grids = Grids {
+            in_rows: input.0,
+            in_columns: input.1,
+            out_rows,
+            out_columns,
+        };
         let work = |rows: Range<usize>| {
             let out_ptr = &out_ptr;
             for y in rows {
@@ -123,13 +162,25 @@ impl DirectDeconv {
     /// Output row `y`, channels `block * CHANNELS..`, output columns `2 j0..2 j0 + 2 TILE_INPUT`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn tile(&self, x: &[f32], out: *mut f32, grids: Grids, block: usize, y: usize, j0: usize) {
+    unsafe fn tile(
+        &self,
+        x: &[f32],
+        out: *mut f32,
+        grids: Grids,
+        block: usize,
+        y: usize,
+        j0: usize,
+    ) {
         use std::arch::x86_64::*;
         // (input row, tap row) pairs of output row y.
         let i = y / 2;
         let mut taps = [(0usize, 0usize); 2];
         let mut tap_rows = 0;
-        let candidates = if y.is_multiple_of(2) { [(1, Some(i)), (1, None)] } else { [(0, Some(i + 1)), (2, Some(i))] };
+        let candidates = if y.is_multiple_of(2) {
+            [(1, Some(i)), (1, None)]
+        } else {
+            [(0, Some(i + 1)), (2, Some(i))]
+        };
         for (ky, iy) in candidates {
             if let Some(iy) = iy.filter(|&iy| iy < grids.in_rows) {
                 taps[tap_rows] = (iy, ky);
@@ -155,7 +206,10 @@ impl DirectDeconv {
             even[o] = [b; VECTORS];
             odd[o] = [b; VECTORS];
         }
-        let weights = self.packed.as_ptr().add(block * self.in_channels * 9 * CHANNELS);
+        let weights = self
+            .packed
+            .as_ptr()
+            .add(block * self.in_channels * 9 * CHANNELS);
         let xp = x.as_ptr();
         for c in 0..self.in_channels {
             for &(iy, ky) in &taps[..tap_rows] {
@@ -169,7 +223,11 @@ impl DirectDeconv {
                 }
                 let w = weights.add((c * 9 + ky * 3) * CHANNELS);
                 for o in 0..CHANNELS {
-                    let (w0, w1, w2) = (_mm512_set1_ps(*w.add(o)), _mm512_set1_ps(*w.add(CHANNELS + o)), _mm512_set1_ps(*w.add(2 * CHANNELS + o)));
+                    let (w0, w1, w2) = (
+                        _mm512_set1_ps(*w.add(o)),
+                        _mm512_set1_ps(*w.add(CHANNELS + o)),
+                        _mm512_set1_ps(*w.add(2 * CHANNELS + o)),
+                    );
                     for v in 0..VECTORS {
                         even[o][v] = _mm512_fmadd_ps(w1, at_j[v], even[o][v]);
                         odd[o][v] = _mm512_fmadd_ps(w0, at_next[v], odd[o][v]);
@@ -192,8 +250,16 @@ impl DirectDeconv {
                 // below are empty: hence wrapping, never dereferenced there.
                 let at = out.wrapping_add(channel * out_plane + y * grids.out_columns + first);
                 let first = first as isize;
-                _mm512_mask_storeu_ps(at, lanes(out_columns - first), _mm512_permutex2var_ps(even[o][v], low, odd[o][v]));
-                _mm512_mask_storeu_ps(at.wrapping_add(LANES), lanes(out_columns - first - LANES as isize), _mm512_permutex2var_ps(even[o][v], high, odd[o][v]));
+                _mm512_mask_storeu_ps(
+                    at,
+                    lanes(out_columns - first),
+                    _mm512_permutex2var_ps(even[o][v], low, odd[o][v]),
+                );
+                _mm512_mask_storeu_ps(
+                    at.wrapping_add(LANES),
+                    lanes(out_columns - first - LANES as isize),
+                    _mm512_permutex2var_ps(even[o][v], high, odd[o][v]),
+                );
             }
         }
     }

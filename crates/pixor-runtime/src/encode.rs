@@ -12,14 +12,19 @@
 //! round trip is exact up to that last rounding (well under a micrometre and a
 //! microradian for KITTI-sized boxes and normalizations).
 
-use pixor_config::{DetectorConfig, REG_CHANNELS};
 use crate::output_map::OutputMap;
+use pixor_config::{DetectorConfig, REG_CHANNELS};
 use pixor_geometry::BevBox;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EncodeError {
     #[error("encode: cell (row {row}, column {col}) is outside the {height}x{width} output map")]
-    CellOutsideMap { row: usize, col: usize, height: usize, width: usize },
+    CellOutsideMap {
+        row: usize,
+        col: usize,
+        height: usize,
+        width: usize,
+    },
     #[error("encode: {0:?} has no regression target (a non-finite field or a size that is not positive)")]
     InvalidBox(BevBox),
     #[error("encode: the targets of {0:?} overflow float32 under this normalization")]
@@ -37,7 +42,9 @@ impl Encoder {
     /// The encoder for `config`, which should be valid ([`DetectorConfig::validate`]):
     /// a zero `target_std` would make every target infinite ([`EncodeError::Overflow`]).
     pub fn new(config: &DetectorConfig) -> Self {
-        Encoder { map: OutputMap::new(config) }
+        Encoder {
+            map: OutputMap::new(config),
+        }
     }
 
     /// The output map's size, (rows, columns).
@@ -61,18 +68,38 @@ impl Encoder {
     /// Any cell of the map is accepted, including ones the box does not cover (training
     /// decides which cells are positive, e.g. from [`Self::cells_covered`]). The yaw is
     /// encoded by its cosine and sine, so θ and θ + 2π give the same targets.
-    pub fn encode(&self, bbox: &BevBox, row: usize, col: usize) -> Result<[f32; REG_CHANNELS], EncodeError> {
+    pub fn encode(
+        &self,
+        bbox: &BevBox,
+        row: usize,
+        col: usize,
+    ) -> Result<[f32; REG_CHANNELS], EncodeError> {
         if row >= self.map.height || col >= self.map.width {
-            return Err(EncodeError::CellOutsideMap { row, col, height: self.map.height, width: self.map.width });
+            return Err(EncodeError::CellOutsideMap {
+                row,
+                col,
+                height: self.map.height,
+                width: self.map.width,
+            });
         }
-        let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l].iter().all(|v| v.is_finite());
+        let finite = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l]
+            .iter()
+            .all(|v| v.is_finite());
         if !(finite && bbox.w > 0.0 && bbox.l > 0.0) {
             return Err(EncodeError::InvalidBox(*bbox));
         }
         let [ref_x, ref_y] = self.cell_reference(row, col);
         let (sin, cos) = bbox.yaw.sin_cos();
-        let values = [cos, sin, bbox.x - ref_x, bbox.y - ref_y, bbox.w.ln(), bbox.l.ln()];
-        let targets: [f32; REG_CHANNELS] = std::array::from_fn(|i| ((values[i] - self.map.mean[i]) / self.map.std[i]) as f32);
+        let values = [
+            cos,
+            sin,
+            bbox.x - ref_x,
+            bbox.y - ref_y,
+            bbox.w.ln(),
+            bbox.l.ln(),
+        ];
+        let targets: [f32; REG_CHANNELS] =
+            std::array::from_fn(|i| ((values[i] - self.map.mean[i]) / self.map.std[i]) as f32);
         if targets.iter().all(|t| t.is_finite()) {
             Ok(targets)
         } else {
@@ -84,7 +111,9 @@ impl Encoder {
     /// included), row by row: the cells a box covers on this model's grid. Empty for an
     /// invalid box or one off the map.
     pub fn cells_covered(&self, bbox: &BevBox) -> Vec<(usize, usize)> {
-        let valid = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l].iter().all(|v| v.is_finite());
+        let valid = [bbox.x, bbox.y, bbox.yaw, bbox.w, bbox.l]
+            .iter()
+            .all(|v| v.is_finite());
         if !(valid && bbox.w >= 0.0 && bbox.l >= 0.0) {
             return Vec::new();
         }
@@ -128,16 +157,32 @@ mod tests {
     #[test]
     fn targets_are_computed_by_hand_for_both_anchors() {
         // Heading +y, centre (0.7, 0.0), w = e, l = e³, in cell (row 1, column 1).
-        let bbox = BevBox::new(0.7, 0.0, std::f64::consts::FRAC_PI_2, 1f64.exp(), 3f64.exp());
+        let bbox = BevBox::new(
+            0.7,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            1f64.exp(),
+            3f64.exp(),
+        );
         // Centre anchor: reference (0.6, 0.2), so dx = 0.1 → 0.05 and dy = −0.2 → −0.1;
         // log w = 1 → (1 − 1) / 0.5 = 0, log l = 3 → (3 − 2) / 0.5 = 2.
-        let t = Encoder::new(&config(CellAnchor::Center)).encode(&bbox, 1, 1).unwrap();
+        let t = Encoder::new(&config(CellAnchor::Center))
+            .encode(&bbox, 1, 1)
+            .unwrap();
         let want = [0.0, 1.0, 0.05, -0.1, 0.0, 2.0];
-        assert!(t.iter().zip(want).all(|(t, w)| (t - w).abs() < 1e-6), "{t:?}");
+        assert!(
+            t.iter().zip(want).all(|(t, w)| (t - w).abs() < 1e-6),
+            "{t:?}"
+        );
         // Corner anchor: reference (0.4, 0.0), so dx = 0.3 → 0.15 and dy = 0.
-        let t = Encoder::new(&config(CellAnchor::Corner)).encode(&bbox, 1, 1).unwrap();
+        let t = Encoder::new(&config(CellAnchor::Corner))
+            .encode(&bbox, 1, 1)
+            .unwrap();
         let want = [0.0, 1.0, 0.15, 0.0, 0.0, 2.0];
-        assert!(t.iter().zip(want).all(|(t, w)| (t - w).abs() < 1e-6), "{t:?}");
+        assert!(
+            t.iter().zip(want).all(|(t, w)| (t - w).abs() < 1e-6),
+            "{t:?}"
+        );
     }
 
     #[test]
@@ -145,13 +190,39 @@ mod tests {
         let encoder = Encoder::new(&config(CellAnchor::Center));
         let car = BevBox::new(0.5, 0.0, 0.0, 1.6, 3.9);
         let err = encoder.encode(&car, 2, 0).unwrap_err();
-        assert_eq!(err, EncodeError::CellOutsideMap { row: 2, col: 0, height: 2, width: 3 });
+        assert_eq!(
+            err,
+            EncodeError::CellOutsideMap {
+                row: 2,
+                col: 0,
+                height: 2,
+                width: 3
+            }
+        );
         assert!(err.to_string().contains("2x3"), "{err}");
-        assert!(matches!(encoder.encode(&car, 0, 3), Err(EncodeError::CellOutsideMap { .. })));
-        for bad in [BevBox { w: 0.0, ..car }, BevBox { l: -1.0, ..car }, BevBox { yaw: f64::NAN, ..car }] {
-            assert!(matches!(encoder.encode(&bad, 0, 0), Err(EncodeError::InvalidBox(_))), "{bad:?}");
+        assert!(matches!(
+            encoder.encode(&car, 0, 3),
+            Err(EncodeError::CellOutsideMap { .. })
+        ));
+        for bad in [
+            BevBox { w: 0.0, ..car },
+            BevBox { l: -1.0, ..car },
+            BevBox {
+                yaw: f64::NAN,
+                ..car
+            },
+        ] {
+            assert!(
+                matches!(encoder.encode(&bad, 0, 0), Err(EncodeError::InvalidBox(_))),
+                "{bad:?}"
+            );
         }
-        assert!(encoder.cells_covered(&BevBox { x: f64::INFINITY, ..car }).is_empty());
+        assert!(encoder
+            .cells_covered(&BevBox {
+                x: f64::INFINITY,
+                ..car
+            })
+            .is_empty());
     }
 
     #[test]
@@ -160,11 +231,19 @@ mod tests {
         // box at (0.6, 0.2) contains only (0.6, 0.2); rotated 45° it still does.
         let encoder = Encoder::new(&config(CellAnchor::Center));
         for yaw in [0.0, std::f64::consts::FRAC_PI_4] {
-            assert_eq!(encoder.cells_covered(&BevBox::new(0.6, 0.2, yaw, 0.5, 0.5)), [(1, 1)]);
+            assert_eq!(
+                encoder.cells_covered(&BevBox::new(0.6, 0.2, yaw, 0.5, 0.5)),
+                [(1, 1)]
+            );
         }
         // A long box along x through y = −0.2 covers the whole first row.
-        assert_eq!(encoder.cells_covered(&BevBox::new(0.6, -0.2, 0.0, 0.2, 1.0)), [(0, 0), (0, 1), (0, 2)]);
+        assert_eq!(
+            encoder.cells_covered(&BevBox::new(0.6, -0.2, 0.0, 0.2, 1.0)),
+            [(0, 0), (0, 1), (0, 2)]
+        );
         // Off the map entirely.
-        assert!(encoder.cells_covered(&BevBox::new(-5.0, 0.0, 0.0, 1.0, 1.0)).is_empty());
+        assert!(encoder
+            .cells_covered(&BevBox::new(-5.0, 0.0, 0.0, 1.0, 1.0))
+            .is_empty());
     }
 }

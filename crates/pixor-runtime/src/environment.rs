@@ -63,7 +63,11 @@ fn parse_simd_cap(value: Option<OsString>) -> Result<SimdCap, EnvironmentError> 
         None | Some(Some("" | "avx512")) => Ok(SimdCap::Best),
         Some(Some("sse4.1")) => Ok(SimdCap::Sse41),
         Some(Some("none")) => Ok(SimdCap::Portable),
-        Some(_) => Err(unknown(VOXELIZE_SIMD, value, "avx512, sse4.1, none, or unset")),
+        Some(_) => Err(unknown(
+            VOXELIZE_SIMD,
+            value,
+            "avx512, sse4.1, none, or unset",
+        )),
     }
 }
 
@@ -71,12 +75,24 @@ fn parse_direct_conv(value: Option<OsString>) -> Result<bool, EnvironmentError> 
     match value.as_ref().map(|v| v.to_str()) {
         None | Some(Some("" | "1")) => Ok(true),
         Some(Some("0")) => Ok(false),
-        Some(_) => Err(unknown(DIRECT_CONV, value, "0 to turn the direct kernels off, 1 or unset to use them")),
+        Some(_) => Err(unknown(
+            DIRECT_CONV,
+            value,
+            "0 to turn the direct kernels off, 1 or unset to use them",
+        )),
     }
 }
 
-fn unknown(variable: &'static str, value: Option<OsString>, accepted: &'static str) -> EnvironmentError {
-    EnvironmentError { variable, value: value.unwrap_or_default().to_string_lossy().into_owned(), accepted }
+fn unknown(
+    variable: &'static str,
+    value: Option<OsString>,
+    accepted: &'static str,
+) -> EnvironmentError {
+    EnvironmentError {
+        variable,
+        value: value.unwrap_or_default().to_string_lossy().into_owned(),
+        accepted,
+    }
 }
 
 #[cfg(test)]
@@ -106,12 +122,19 @@ mod tests {
             let e = parse_simd_cap(set(typo)).unwrap_err();
             assert_eq!((e.variable, e.value.as_str()), (VOXELIZE_SIMD, typo));
             let line = e.to_string();
-            assert!(line.contains(&format!("PIXOR_VOXELIZE_SIMD={typo:?}")) && line.contains("sse4.1, none"), "{line}");
+            assert!(
+                line.contains(&format!("PIXOR_VOXELIZE_SIMD={typo:?}"))
+                    && line.contains("sse4.1, none"),
+                "{line}"
+            );
         }
         for typo in ["off", "false", "00", "yes"] {
             let e = parse_direct_conv(set(typo)).unwrap_err();
             assert_eq!((e.variable, e.value.as_str()), (DIRECT_CONV, typo));
-            assert!(e.to_string().contains("0 to turn the direct kernels off"), "{e}");
+            assert!(
+                e.to_string().contains("0 to turn the direct kernels off"),
+                "{e}"
+            );
         }
     }
 

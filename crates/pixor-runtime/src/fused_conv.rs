@@ -54,14 +54,26 @@ enum Kernel {
     /// The AVX-512 kernel, with its packed weights: wherever the CPU allows.
     Direct(Arc<DirectConv>),
     /// `matrixmultiply`'s sgemm, 1×1 units only: `[out][in]` weights, BatchNorm folded.
-    Sgemm { weights: Arc<Vec<f32>>, bias: Arc<Vec<f32>> },
+    Sgemm {
+        weights: Arc<Vec<f32>>,
+        bias: Arc<Vec<f32>>,
+    },
 }
 
 impl PartialEq for FusedConv {
     fn eq(&self, other: &Self) -> bool {
         let same_kernel = match (&self.kernel, &other.kernel) {
             (Kernel::Direct(a), Kernel::Direct(b)) => a == b,
-            (Kernel::Sgemm { weights: wa, bias: ba }, Kernel::Sgemm { weights: wb, bias: bb }) => direct_conv::same_bits(wa, wb) && direct_conv::same_bits(ba, bb),
+            (
+                Kernel::Sgemm {
+                    weights: wa,
+                    bias: ba,
+                },
+                Kernel::Sgemm {
+                    weights: wb,
+                    bias: bb,
+                },
+            ) => direct_conv::same_bits(wa, wb) && direct_conv::same_bits(ba, bb),
             _ => false,
         };
         (self.name == other.name && self.geometry == other.geometry)
@@ -77,7 +89,9 @@ impl Eq for FusedConv {}
 /// (its last convolution and its downsampling shortcut), only one of them takes it. The
 /// 3×3 units are taken only where the CPU runs [`DirectConv`].
 pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
-    let Some(graph) = proto.graph.as_ref() else { return Vec::new() };
+    let Some(graph) = proto.graph.as_ref() else {
+        return Vec::new();
+    };
     let direct = direct_conv::available();
     let mut claimed: HashSet<&str> = HashSet::new();
     let mut units = Vec::new();
@@ -92,15 +106,32 @@ pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
 
 /// The unit starting at `conv`, taking no node of `claimed`, and the names of the Add and
 /// Relu nodes it takes; `direct`: whether [`DirectConv`] runs here.
-fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&str>, direct: bool) -> Option<(ConvUnit, Vec<&'g str>)> {
-    let (kernel, stride) = if let Some(stride) = [1, 2].into_iter().find(|&s| is_plain_conv(conv, [1, 1], [0; 4], s)) {
+fn unit<'g>(
+    graph: &'g pb::GraphProto,
+    conv: &pb::NodeProto,
+    claimed: &HashSet<&str>,
+    direct: bool,
+) -> Option<(ConvUnit, Vec<&'g str>)> {
+    let (kernel, stride) = if let Some(stride) = [1, 2]
+        .into_iter()
+        .find(|&s| is_plain_conv(conv, [1, 1], [0; 4], s))
+    {
         (1, stride as usize)
-    } else if let Some(stride) = [1, 2].into_iter().find(|&s| direct && is_plain_conv(conv, [3, 3], [1; 4], s)) {
+    } else if let Some(stride) = [1, 2]
+        .into_iter()
+        .find(|&s| direct && is_plain_conv(conv, [3, 3], [1; 4], s))
+    {
         (3, stride as usize)
     } else {
         return None;
     };
-    let FoldedConv { out_channels, kernel: weights, bias, mut output, mut next } = conv_folded(graph, conv)?;
+    let FoldedConv {
+        out_channels,
+        kernel: weights,
+        bias,
+        mut output,
+        mut next,
+    } = conv_folded(graph, conv)?;
     let in_channels = weights.len() / (out_channels * kernel * kernel).max(1);
     if out_channels == 0 || in_channels * out_channels * kernel * kernel != weights.len() {
         return None;
@@ -108,7 +139,10 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
     let mut residual = None;
     let mut taken = Vec::new();
     let free = |n: &&pb::NodeProto| !claimed.contains(n.name.as_str());
-    if let Some(add) = next.filter(free).filter(|n| n.op_type == "Add" && n.input.len() == 2) {
+    if let Some(add) = next
+        .filter(free)
+        .filter(|n| n.op_type == "Add" && n.input.len() == 2)
+    {
         let other = add.input.iter().find(|i| **i != output)?.clone();
         if graph.initializer.iter().any(|t| t.name == other) {
             return None;
@@ -127,14 +161,39 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
     // The direct kernel wherever the CPU runs it: alone, the narrowing 1×1s (192→48) were
     // a little slower than the sgemm, but over the whole network the direct kernel on every
     // unit was faster (1.23 against 1.32 s at 1 thread).
-    let geometry = ConvGeometry { in_channels, out_channels, kernel, stride };
-    let kernel = match direct.then(|| DirectConv::new(geometry, &weights, &bias, relu)).flatten() {
+    let geometry = ConvGeometry {
+        in_channels,
+        out_channels,
+        kernel,
+        stride,
+    };
+    let kernel = match direct
+        .then(|| DirectConv::new(geometry, &weights, &bias, relu))
+        .flatten()
+    {
         Some(d) => Kernel::Direct(Arc::new(d)),
-        None if kernel == 1 => Kernel::Sgemm { weights: Arc::new(weights), bias: Arc::new(bias) },
+        None if kernel == 1 => Kernel::Sgemm {
+            weights: Arc::new(weights),
+            bias: Arc::new(bias),
+        },
         None => return None,
     };
-    let op = FusedConv { name: conv.name.clone(), geometry, residual: residual.is_some(), relu, kernel };
-    Some((ConvUnit { input: conv.input.first()?.clone(), residual, output, op }, taken))
+    let op = FusedConv {
+        name: conv.name.clone(),
+        geometry,
+        residual: residual.is_some(),
+        relu,
+        kernel,
+    };
+    Some((
+        ConvUnit {
+            input: conv.input.first()?.clone(),
+            residual,
+            output,
+            op,
+        },
+        taken,
+    ))
 }
 
 /// Replaces each unit whose tensors the typed model holds (a unit before the model's
@@ -142,7 +201,12 @@ fn unit<'g>(graph: &'g pb::GraphProto, conv: &pb::NodeProto, claimed: &HashSet<&
 pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> TractResult<usize> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit).with_context(|| format!("replacing the {0}×{0} unit {1}", unit.op.geometry.kernel, unit.op.name))? {
+        if splice_one(model, unit).with_context(|| {
+            format!(
+                "replacing the {0}×{0} unit {1}",
+                unit.op.geometry.kernel, unit.op.name
+            )
+        })? {
             replaced += 1;
         }
     }
@@ -153,7 +217,9 @@ pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> TractResult<
 /// compute the tensor the graph has there.
 fn splice_one(model: &mut TypedModel, unit: &ConvUnit) -> TractResult<bool> {
     let outlet = |name: &str| model.find_outlet_label(name);
-    let (Some(input), Some(output)) = (outlet(&unit.input), outlet(&unit.output)) else { return Ok(false) };
+    let (Some(input), Some(output)) = (outlet(&unit.input), outlet(&unit.output)) else {
+        return Ok(false);
+    };
     let residual = match &unit.residual {
         Some(name) => match outlet(name) {
             Some(r) => Some(r),
@@ -173,7 +239,12 @@ fn splice_one(model: &mut TypedModel, unit: &ConvUnit) -> TractResult<bool> {
 /// Applies `patch`, its node's outlet `wired` in place of the model's `output`, if the two
 /// are tensors of one type and shape; false, the model untouched, if not (not the part
 /// the pattern took it for: tract keeps computing it as exported).
-pub(crate) fn shunt_if_same(model: &mut TypedModel, mut patch: TypedModelPatch, wired: OutletId, output: OutletId) -> TractResult<bool> {
+pub(crate) fn shunt_if_same(
+    model: &mut TypedModel,
+    mut patch: TypedModelPatch,
+    wired: OutletId,
+    output: OutletId,
+) -> TractResult<bool> {
     let (ours, theirs) = (patch.outlet_fact(wired)?, model.outlet_fact(output)?);
     if (ours.datum_type, &ours.shape) != (theirs.datum_type, &theirs.shape) {
         return Ok(false);
@@ -191,7 +262,9 @@ impl Op for FusedConv {
     fn info(&self) -> TractResult<Vec<String>> {
         let kernel = match self.kernel {
             Kernel::Direct(_) => "AVX-512 direct convolution".to_string(),
-            Kernel::Sgemm { .. } => format!("matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row"),
+            Kernel::Sgemm { .. } => {
+                format!("matrixmultiply sgemm in blocks of {BLOCK} pixels or one output row")
+            }
         };
         let g = self.geometry;
         Ok(vec![format!(
@@ -207,13 +280,24 @@ impl TypedOp for FusedConv {
     as_op!();
 
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let shape = inputs[0].shape.as_concrete().with_context(|| format!("{}: the input shape is not concrete", self.name))?;
+        let shape = inputs[0]
+            .shape
+            .as_concrete()
+            .with_context(|| format!("{}: the input shape is not concrete", self.name))?;
         let g = self.geometry;
-        ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == g.in_channels, "{}: input {shape:?}, expected [1, {}, H, W]", self.name, g.in_channels);
+        ensure!(
+            shape.len() == 4 && shape[0] == 1 && shape[1] == g.in_channels,
+            "{}: input {shape:?}, expected [1, {}, H, W]",
+            self.name,
+            g.in_channels
+        );
         let (rows, columns) = g.output_grid((shape[2], shape[3]));
         let out = [1, g.out_channels, rows, columns];
         if self.residual {
-            let r = inputs.get(1).and_then(|f| f.shape.as_concrete()).with_context(|| format!("{}: no concrete residual", self.name))?;
+            let r = inputs
+                .get(1)
+                .and_then(|f| f.shape.as_concrete())
+                .with_context(|| format!("{}: no concrete residual", self.name))?;
             ensure!(r == out, "{}: residual {r:?}, expected {out:?}", self.name);
         }
         Ok(tvec!(f32::fact(out)))
@@ -226,20 +310,34 @@ impl EvalOp for FusedConv {
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
         let x_view = inputs[0].try_as_plain_ram()?;
         let x = x_view.as_slice::<f32>()?;
-        let residual_view = if self.residual { Some(inputs[1].try_as_plain_ram()?) } else { None };
+        let residual_view = if self.residual {
+            Some(inputs[1].try_as_plain_ram()?)
+        } else {
+            None
+        };
         let residual = match &residual_view {
             Some(view) => Some(view.as_slice::<f32>()?),
             None => None,
         };
         let g = self.geometry;
-        let input = Grid { rows: inputs[0].shape()[2], columns: inputs[0].shape()[3] };
+        let input = Grid {
+            rows: inputs[0].shape()[2],
+            columns: inputs[0].shape()[3],
+        };
         let (rows, columns) = g.output_grid((input.rows, input.columns));
         let output = Grid { rows, columns };
-        ensure!(x.len() == g.in_channels * input.rows * input.columns, "{}: input of {} floats for {input:?}", self.name, x.len());
+        ensure!(
+            x.len() == g.in_channels * input.rows * input.columns,
+            "{}: input of {} floats for {input:?}",
+            self.name,
+            x.len()
+        );
         // SAFETY: every element is written before the tensor is read: the direct kernel's
         // tiles, like the blocks of `compute_rows`, cover every output pixel of every
         // channel, and sgemm with beta 0 writes its whole C without reading it.
-        let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, g.out_channels, output.rows, output.columns])? };
+        let mut out = unsafe {
+            Tensor::uninitialized::<f32>(&[1, g.out_channels, output.rows, output.columns])?
+        };
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
         let pixels = output.rows * output.columns;
@@ -250,14 +348,25 @@ impl EvalOp for FusedConv {
             Executor::RayonGlobal => rayon::current_num_threads(),
         };
         let run = |y: &mut [f32]| match &self.kernel {
-            Kernel::Direct(direct) => direct.run((input.rows, input.columns), x, residual, y, groups),
+            Kernel::Direct(direct) => {
+                direct.run((input.rows, input.columns), x, residual, y, groups)
+            }
             Kernel::Sgemm { weights, bias } => {
-                let job = Job { x, residual, input, output, weights, bias };
+                let job = Job {
+                    x,
+                    residual,
+                    input,
+                    output,
+                    weights,
+                    bias,
+                };
                 if groups <= 1 {
                     self.compute_rows(0, y, &job)
                 } else {
                     let rows_per_group = g.out_channels.div_ceil(groups);
-                    y.par_chunks_mut(rows_per_group * pixels).enumerate().for_each(|(i, rows)| self.compute_rows(i * rows_per_group, rows, &job))
+                    y.par_chunks_mut(rows_per_group * pixels)
+                        .enumerate()
+                        .for_each(|(i, rows)| self.compute_rows(i * rows_per_group, rows, &job))
                 }
             }
         };
@@ -296,14 +405,26 @@ impl FusedConv {
         let count = rows.len() / pixels;
         let k = self.geometry.in_channels;
         let weights = &job.weights[first * k..(first + count) * k];
-        assert!(job.x.len() == k * input_pixels && weights.len() == count * k, "{}: shapes checked by eval", self.name);
+        assert!(
+            job.x.len() == k * input_pixels && weights.len() == count * k,
+            "{}: shapes checked by eval",
+            self.name
+        );
         // (first output pixel, pixels, first input pixel, input pixel step) of each block.
-        let blocks: Box<dyn Iterator<Item = (usize, usize, usize, usize)>> = if self.geometry.stride == 1 {
-            Box::new((0..pixels).step_by(BLOCK).map(|start| (start, BLOCK.min(pixels - start), start, 1)))
-        } else {
-            let (s, columns) = (self.geometry.stride, job.output.columns);
-            Box::new((0..job.output.rows).map(move |r| (r * columns, columns, r * s * job.input.columns, s)))
-        };
+        let blocks: Box<dyn Iterator<Item = (usize, usize, usize, usize)>> =
+            if self.geometry.stride == 1 {
+                Box::new(
+                    (0..pixels)
+                        .step_by(BLOCK)
+                        .map(|start| (start, BLOCK.min(pixels - start), start, 1)),
+                )
+            } else {
+                let (s, columns) = (self.geometry.stride, job.output.columns);
+                Box::new(
+                    (0..job.output.rows)
+                        .map(move |r| (r * columns, columns, r * s * job.input.columns, s)),
+                )
+            };
         for (start, block, input_start, step) in blocks {
             // The block's last input pixel is inside the input (`step` apart, in one row
             // at stride 2), and the output block inside `rows`: checked, as sgemm is unchecked.
@@ -315,11 +436,20 @@ impl FusedConv {
             // `start`: distinct elements of a slice borrowed mutably.
             unsafe {
                 matrixmultiply::sgemm(
-                    count, k, block, 1.0,
-                    weights.as_ptr(), k as isize, 1,
-                    job.x.as_ptr().add(input_start), input_pixels as isize, step as isize,
+                    count,
+                    k,
+                    block,
+                    1.0,
+                    weights.as_ptr(),
+                    k as isize,
+                    1,
+                    job.x.as_ptr().add(input_start),
+                    input_pixels as isize,
+                    step as isize,
                     0.0,
-                    rows.as_mut_ptr().add(start), pixels as isize, 1,
+                    rows.as_mut_ptr().add(start),
+                    pixels as isize,
+                    1,
                 );
             }
             for (r, row) in rows.chunks_exact_mut(pixels).enumerate() {

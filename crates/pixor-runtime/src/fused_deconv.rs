@@ -36,11 +36,17 @@ pub(crate) struct FusedDeconv {
 /// group, no dilation and constant weights; none where [`direct_conv::available`] says
 /// the AVX-512 kernels do not run.
 pub(crate) fn find(proto: &pb::ModelProto) -> Vec<DeconvUnit> {
-    let Some(graph) = proto.graph.as_ref() else { return Vec::new() };
+    let Some(graph) = proto.graph.as_ref() else {
+        return Vec::new();
+    };
     if !direct_conv::available() {
         return Vec::new();
     }
-    graph.node.iter().filter_map(|node| unit(graph, node)).collect()
+    graph
+        .node
+        .iter()
+        .filter_map(|node| unit(graph, node))
+        .collect()
 }
 
 fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
@@ -58,19 +64,37 @@ fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
     }
     let output_padding = match ints(node, "output_padding").as_deref() {
         None => [0, 0],
-        Some(&[rows, columns]) if (0..=1).contains(&rows) && (0..=1).contains(&columns) => [rows as usize, columns as usize],
+        Some(&[rows, columns]) if (0..=1).contains(&rows) && (0..=1).contains(&columns) => {
+            [rows as usize, columns as usize]
+        }
         Some(_) => return None,
     };
     let (dims, weights) = float_tensor(graph, node.input.get(1)?)?;
-    let [in_channels, out_channels, 3, 3] = dims[..] else { return None };
-    let (in_channels, out_channels) = (usize::try_from(in_channels).ok()?, usize::try_from(out_channels).ok()?);
+    let [in_channels, out_channels, 3, 3] = dims[..] else {
+        return None;
+    };
+    let (in_channels, out_channels) = (
+        usize::try_from(in_channels).ok()?,
+        usize::try_from(out_channels).ok()?,
+    );
     let bias = match node.input.get(2).filter(|b| !b.is_empty()) {
-        Some(name) => float_tensor(graph, name).filter(|(d, _)| d[..] == [out_channels as i64])?.1,
+        Some(name) => {
+            float_tensor(graph, name)
+                .filter(|(d, _)| d[..] == [out_channels as i64])?
+                .1
+        }
         None => vec![0.0; out_channels],
     };
     let kernel = DirectDeconv::new(in_channels, out_channels, &weights, &bias, output_padding)?;
-    let op = FusedDeconv { name: node.name.clone(), kernel: Arc::new(kernel) };
-    Some(DeconvUnit { input: node.input.first()?.clone(), output: node.output.first()?.clone(), op })
+    let op = FusedDeconv {
+        name: node.name.clone(),
+        kernel: Arc::new(kernel),
+    };
+    Some(DeconvUnit {
+        input: node.input.first()?.clone(),
+        output: node.output.first()?.clone(),
+        op,
+    })
 }
 
 /// Replaces each unit whose tensors the typed model holds with one [`FusedDeconv`] node;
@@ -78,7 +102,9 @@ fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
 pub(crate) fn splice(model: &mut TypedModel, units: &[DeconvUnit]) -> TractResult<usize> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit).with_context(|| format!("replacing the transposed convolution {}", unit.op.name))? {
+        if splice_one(model, unit)
+            .with_context(|| format!("replacing the transposed convolution {}", unit.op.name))?
+        {
             replaced += 1;
         }
     }
@@ -86,10 +112,19 @@ pub(crate) fn splice(model: &mut TypedModel, units: &[DeconvUnit]) -> TractResul
 }
 
 fn splice_one(model: &mut TypedModel, unit: &DeconvUnit) -> TractResult<bool> {
-    let (Some(input), Some(output)) = (model.find_outlet_label(&unit.input), model.find_outlet_label(&unit.output)) else { return Ok(false) };
+    let (Some(input), Some(output)) = (
+        model.find_outlet_label(&unit.input),
+        model.find_outlet_label(&unit.output),
+    ) else {
+        return Ok(false);
+    };
     let mut patch = TypedModelPatch::default();
     let tapped = patch.tap_model(model, input)?;
-    let wired = patch.wire_node(format!("{}.fused", unit.op.name), unit.op.clone(), &[tapped])?;
+    let wired = patch.wire_node(
+        format!("{}.fused", unit.op.name),
+        unit.op.clone(),
+        &[tapped],
+    )?;
     crate::fused_conv::shunt_if_same(model, patch, wired[0], output)
 }
 
@@ -100,7 +135,11 @@ impl Op for FusedDeconv {
 
     fn info(&self) -> TractResult<Vec<String>> {
         let k = &self.kernel;
-        Ok(vec![format!("{}→{} 3×3 stride 2 transposed, AVX-512 direct", k.in_channels(), k.out_channels())])
+        Ok(vec![format!(
+            "{}→{} 3×3 stride 2 transposed, AVX-512 direct",
+            k.in_channels(),
+            k.out_channels()
+        )])
     }
 
     op_as_typed_op!();
@@ -110,11 +149,23 @@ impl TypedOp for FusedDeconv {
     as_op!();
 
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let shape = inputs[0].shape.as_concrete().with_context(|| format!("{}: the input shape is not concrete", self.name))?;
+        let shape = inputs[0]
+            .shape
+            .as_concrete()
+            .with_context(|| format!("{}: the input shape is not concrete", self.name))?;
         let channels = self.kernel.in_channels();
-        ensure!(shape.len() == 4 && shape[0] == 1 && shape[1] == channels, "{}: input {shape:?}, expected [1, {channels}, H, W]", self.name);
+        ensure!(
+            shape.len() == 4 && shape[0] == 1 && shape[1] == channels,
+            "{}: input {shape:?}, expected [1, {channels}, H, W]",
+            self.name
+        );
         let (rows, columns) = self.kernel.output_grid((shape[2], shape[3]));
-        Ok(tvec!(f32::fact([1, self.kernel.out_channels(), rows, columns])))
+        Ok(tvec!(f32::fact([
+            1,
+            self.kernel.out_channels(),
+            rows,
+            columns
+        ])))
     }
 }
 
@@ -126,10 +177,17 @@ impl EvalOp for FusedDeconv {
         let x = x_view.as_slice::<f32>()?;
         let input = (inputs[0].shape()[2], inputs[0].shape()[3]);
         let (rows, columns) = self.kernel.output_grid(input);
-        ensure!(x.len() == self.kernel.in_channels() * input.0 * input.1, "{}: input of {} floats for {input:?}", self.name, x.len());
+        ensure!(
+            x.len() == self.kernel.in_channels() * input.0 * input.1,
+            "{}: input of {} floats for {input:?}",
+            self.name,
+            x.len()
+        );
         // SAFETY: every element is written before the tensor is read: the kernel's tiles
         // cover every output pixel of every channel.
-        let mut out = unsafe { Tensor::uninitialized::<f32>(&[1, self.kernel.out_channels(), rows, columns])? };
+        let mut out = unsafe {
+            Tensor::uninitialized::<f32>(&[1, self.kernel.out_channels(), rows, columns])?
+        };
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
         let executor = current_tract_executor();
@@ -156,7 +214,9 @@ mod tests {
 
     fn golden() -> pb::ModelProto {
         let bytes = std::fs::read(golden_path()).unwrap();
-        tract_onnx::onnx().proto_model_for_read(&mut &*bytes).unwrap()
+        tract_onnx::onnx()
+            .proto_model_for_read(&mut &*bytes)
+            .unwrap()
     }
 
     #[test]
@@ -172,8 +232,12 @@ mod tests {
         // say after tract renamed its outlets, would leave the numerical tests passing).
         let path = golden_path();
         let config = crate::model::read_config(&proto, &path).unwrap();
-        let replaced = crate::model::Replacements { convs: Vec::new(), deconvs: units };
-        let (_, spliced) = crate::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
+        let replaced = crate::model::Replacements {
+            convs: Vec::new(),
+            deconvs: units,
+        };
+        let (_, spliced) =
+            crate::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
         assert_eq!(spliced, 2);
     }
 
@@ -181,26 +245,57 @@ mod tests {
     fn other_transposed_convolutions_are_left_to_tract() {
         let proto = golden();
         let graph = proto.graph.as_ref().unwrap();
-        let deconv = graph.node.iter().find(|n| n.op_type == "ConvTranspose").unwrap();
+        let deconv = graph
+            .node
+            .iter()
+            .find(|n| n.op_type == "ConvTranspose")
+            .unwrap();
         assert!(unit(graph, deconv).is_some(), "the unchanged node is taken");
         let with = |name: &str, ints: Vec<i64>| {
             let mut node = deconv.clone();
             node.attribute.retain(|a| a.name != name);
-            node.attribute.push(pb::AttributeProto { name: name.into(), ints, r#type: pb::attribute_proto::AttributeType::Ints as i32, ..Default::default() });
+            node.attribute.push(pb::AttributeProto {
+                name: name.into(),
+                ints,
+                r#type: pb::attribute_proto::AttributeType::Ints as i32,
+                ..Default::default()
+            });
             node
         };
-        for (name, value) in [("strides", vec![1, 1]), ("pads", vec![0, 0, 0, 0]), ("output_padding", vec![2, 0]), ("dilations", vec![2, 2]), ("output_shape", vec![10, 10])] {
-            assert!(unit(graph, &with(name, value.clone())).is_none(), "{name} {value:?} is taken");
+        for (name, value) in [
+            ("strides", vec![1, 1]),
+            ("pads", vec![0, 0, 0, 0]),
+            ("output_padding", vec![2, 0]),
+            ("dilations", vec![2, 2]),
+            ("output_shape", vec![10, 10]),
+        ] {
+            assert!(
+                unit(graph, &with(name, value.clone())).is_none(),
+                "{name} {value:?} is taken"
+            );
         }
         let mut grouped = deconv.clone();
         grouped.attribute.retain(|a| a.name != "group");
-        grouped.attribute.push(pb::AttributeProto { name: "group".into(), i: 2, r#type: pb::attribute_proto::AttributeType::Int as i32, ..Default::default() });
+        grouped.attribute.push(pb::AttributeProto {
+            name: "group".into(),
+            i: 2,
+            r#type: pb::attribute_proto::AttributeType::Int as i32,
+            ..Default::default()
+        });
         assert!(unit(graph, &grouped).is_none(), "group 2 is taken");
         let mut same = deconv.clone();
-        same.attribute.push(pb::AttributeProto { name: "auto_pad".into(), s: b"SAME_UPPER".to_vec(), r#type: pb::attribute_proto::AttributeType::String as i32, ..Default::default() });
+        same.attribute.push(pb::AttributeProto {
+            name: "auto_pad".into(),
+            s: b"SAME_UPPER".to_vec(),
+            r#type: pb::attribute_proto::AttributeType::String as i32,
+            ..Default::default()
+        });
         assert!(unit(graph, &same).is_none(), "auto_pad SAME_UPPER is taken");
         let mut computed_weights = deconv.clone();
         computed_weights.input[1] = "not_an_initializer".into();
-        assert!(unit(graph, &computed_weights).is_none(), "weights that are not an initializer are taken");
+        assert!(
+            unit(graph, &computed_weights).is_none(),
+            "weights that are not an initializer are taken"
+        );
     }
 }

@@ -20,19 +20,19 @@
 
 pub mod backend;
 pub mod decode;
-pub mod encode;
 pub mod detector;
-pub mod environment;
-pub mod model;
-pub mod network;
 mod direct_conv;
 mod direct_deconv;
+pub mod encode;
+pub mod environment;
 mod fused_conv;
 mod fused_deconv;
+pub mod model;
+pub mod network;
 mod onnx_graph;
-mod output_map;
 #[cfg(feature = "ort")]
 pub mod onnxruntime;
+mod output_map;
 pub mod sparse_stem;
 pub mod voxelize;
 

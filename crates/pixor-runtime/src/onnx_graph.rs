@@ -24,25 +24,39 @@ pub(crate) fn float_tensor(graph: &pb::GraphProto, name: &str) -> Option<(Vec<i6
     let data: Vec<f32> = if !t.float_data.is_empty() {
         t.float_data.clone()
     } else {
-        t.raw_data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+        t.raw_data
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect()
     };
     let len = t.dims.iter().try_fold(1i64, |acc, &d| acc.checked_mul(d))?;
     (len == data.len() as i64).then(|| (t.dims.clone(), data))
 }
 
 /// The one node reading `tensor`, if exactly one does and it is not a graph output.
-pub(crate) fn sole_consumer<'a>(graph: &'a pb::GraphProto, tensor: &str) -> Option<&'a pb::NodeProto> {
+pub(crate) fn sole_consumer<'a>(
+    graph: &'a pb::GraphProto,
+    tensor: &str,
+) -> Option<&'a pb::NodeProto> {
     if graph.output.iter().any(|o| o.name == tensor) {
         return None;
     }
-    let mut readers = graph.node.iter().filter(|n| n.input.iter().any(|i| i == tensor));
+    let mut readers = graph
+        .node
+        .iter()
+        .filter(|n| n.input.iter().any(|i| i == tensor));
     let first = readers.next()?;
     readers.next().is_none().then_some(first)
 }
 
 /// A Conv without padding tricks: the given kernel and pads, the same `stride` along both
 /// axes, dilation 1, one group.
-pub(crate) fn is_plain_conv(conv: &pb::NodeProto, kernel: [i64; 2], pads: [i64; 4], stride: i64) -> bool {
+pub(crate) fn is_plain_conv(
+    conv: &pb::NodeProto,
+    kernel: [i64; 2],
+    pads: [i64; 4],
+    stride: i64,
+) -> bool {
     let all = |name: &str, v: i64| ints(conv, name).is_none_or(|x| x.iter().all(|&d| d == v));
     conv.op_type == "Conv"
         && ints(conv, "kernel_shape").as_deref() == Some(&kernel[..])
@@ -66,7 +80,10 @@ pub(crate) struct FoldedConv<'a> {
     pub next: Option<&'a pb::NodeProto>,
 }
 
-pub(crate) fn conv_folded<'a>(graph: &'a pb::GraphProto, conv: &pb::NodeProto) -> Option<FoldedConv<'a>> {
+pub(crate) fn conv_folded<'a>(
+    graph: &'a pb::GraphProto,
+    conv: &pb::NodeProto,
+) -> Option<FoldedConv<'a>> {
     let (dims, mut kernel) = float_tensor(graph, conv.input.get(1)?)?;
     let out_channels = usize::try_from(*dims.first()?).ok()?;
     if dims.len() != 4 {
@@ -81,9 +98,20 @@ pub(crate) fn conv_folded<'a>(graph: &'a pb::GraphProto, conv: &pb::NodeProto) -
     }
     let mut output = conv.output.first()?.clone();
     let mut next = sole_consumer(graph, &output);
-    if let Some(bn) = next.filter(|n| n.op_type == "BatchNormalization" && n.input.first() == Some(&output)) {
-        let per_channel = |i: usize| float_tensor(graph, bn.input.get(i)?).map(|t| t.1).filter(|v| v.len() == out_channels);
-        let (gamma, beta, mean, var) = (per_channel(1)?, per_channel(2)?, per_channel(3)?, per_channel(4)?);
+    if let Some(bn) =
+        next.filter(|n| n.op_type == "BatchNormalization" && n.input.first() == Some(&output))
+    {
+        let per_channel = |i: usize| {
+            float_tensor(graph, bn.input.get(i)?)
+                .map(|t| t.1)
+                .filter(|v| v.len() == out_channels)
+        };
+        let (gamma, beta, mean, var) = (
+            per_channel(1)?,
+            per_channel(2)?,
+            per_channel(3)?,
+            per_channel(4)?,
+        );
         if attr(bn, "training_mode").is_some_and(|a| a.i != 0) || bn.output.len() != 1 {
             return None;
         }
@@ -99,5 +127,11 @@ pub(crate) fn conv_folded<'a>(graph: &'a pb::GraphProto, conv: &pb::NodeProto) -
         output = bn.output.first()?.clone();
         next = sole_consumer(graph, &output);
     }
-    Some(FoldedConv { out_channels, kernel, bias, output, next })
+    Some(FoldedConv {
+        out_channels,
+        kernel,
+        bias,
+        output,
+        next,
+    })
 }

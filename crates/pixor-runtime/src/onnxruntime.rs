@@ -43,7 +43,9 @@ static ENVIRONMENT: Mutex<Option<(PathBuf, Environment)>> = Mutex::new(None);
 /// The shared environment, loading `library` on first use; a different library later
 /// in the same process is refused, since the first stays loaded.
 fn environment(library: &Path) -> Result<Environment, RuntimeError> {
-    let mut slot = ENVIRONMENT.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut slot = ENVIRONMENT
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     if let Some((loaded, environment)) = slot.as_ref() {
         let same = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
         if same(loaded) != same(library) {
@@ -55,8 +57,12 @@ fn environment(library: &Path) -> Result<Environment, RuntimeError> {
         }
         return Ok(environment.clone());
     }
-    let builder = ort::init_from(library).map_err(|e| RuntimeError::Options(format!("{}: {e}", library.display())))?;
-    let environment = builder.with_name("pixor").build().map_err(|e| ort_error("creating the environment", e))?;
+    let builder = ort::init_from(library)
+        .map_err(|e| RuntimeError::Options(format!("{}: {e}", library.display())))?;
+    let environment = builder
+        .with_name("pixor")
+        .build()
+        .map_err(|e| ort_error("creating the environment", e))?;
     *slot = Some((library.to_path_buf(), environment.clone()));
     Ok(environment)
 }
@@ -71,29 +77,54 @@ impl OrtNetwork {
     /// Loads `library` (once per process: onnxruntime's API is a process-wide singleton,
     /// so a second, different path is refused) and builds a session of `model_bytes`;
     /// any number of sessions may exist side by side.
-    pub fn new(model_bytes: &[u8], input_shape: &[usize], threads: usize, library: &Path) -> Result<Self, RuntimeError> {
+    pub fn new(
+        model_bytes: &[u8],
+        input_shape: &[usize],
+        threads: usize,
+        library: &Path,
+    ) -> Result<Self, RuntimeError> {
         if !library.is_file() {
-            return Err(RuntimeError::Options(format!("{}: no such onnxruntime library", library.display())));
+            return Err(RuntimeError::Options(format!(
+                "{}: no such onnxruntime library",
+                library.display()
+            )));
         }
         let environment = environment(library)?;
         let session = Session::builder(&environment)
-            .and_then(|b| b.with_optimization_level(GraphOptimizationLevel::All).map_err(Into::into))
+            .and_then(|b| {
+                b.with_optimization_level(GraphOptimizationLevel::All)
+                    .map_err(Into::into)
+            })
             .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
             .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
             .and_then(|mut b| b.commit_from_memory(model_bytes))
             .map_err(|e| ort_error("building the session", e))?;
-        Ok(OrtNetwork { session, input_shape: input_shape.iter().map(|&d| d as i64).collect() })
+        Ok(OrtNetwork {
+            session,
+            input_shape: input_shape.iter().map(|&d| d as i64).collect(),
+        })
     }
 
     /// Runs on `input` (the configured input shape, NCHW float32).
     pub fn run(&mut self, input: &[f32]) -> Result<NetworkOutput, RuntimeError> {
-        let tensor = TensorRef::from_array_view((self.input_shape.clone(), input)).map_err(|e| ort_error("wrapping the input", e))?;
-        let outputs = self.session.run(ort::inputs![tensor]).map_err(|e| ort_error("running", e))?;
+        let tensor = TensorRef::from_array_view((self.input_shape.clone(), input))
+            .map_err(|e| ort_error("wrapping the input", e))?;
+        let outputs = self
+            .session
+            .run(ort::inputs![tensor])
+            .map_err(|e| ort_error("running", e))?;
         let extract = |name: &str| -> Result<Vec<f32>, RuntimeError> {
-            let value = outputs.get(name).ok_or_else(|| ort_error("reading outputs", format!("no output {name}")))?;
-            let (_, data) = value.try_extract_tensor::<f32>().map_err(|e| ort_error(&format!("reading output {name}"), e))?;
+            let value = outputs
+                .get(name)
+                .ok_or_else(|| ort_error("reading outputs", format!("no output {name}")))?;
+            let (_, data) = value
+                .try_extract_tensor::<f32>()
+                .map_err(|e| ort_error(&format!("reading output {name}"), e))?;
             Ok(data.to_vec())
         };
-        Ok(NetworkOutput { cls: extract("cls")?, reg: extract("reg")? })
+        Ok(NetworkOutput {
+            cls: extract("cls")?,
+            reg: extract("reg")?,
+        })
     }
 }

@@ -26,7 +26,10 @@ impl OutputMap {
         OutputMap {
             height,
             width,
-            origin: [config.roi.x[0] as f64 + offset, config.roi.y[0] as f64 + offset],
+            origin: [
+                config.roi.x[0] as f64 + offset,
+                config.roi.y[0] as f64 + offset,
+            ],
             cell_size,
             mean: config.target_mean.map(f64::from),
             std: config.target_std.map(f64::from),
@@ -35,6 +38,9 @@ impl OutputMap {
 
     /// The point (x, y) in metres that cell (row, col)'s offsets are measured from.
     pub(crate) fn cell_reference(&self, row: usize, col: usize) -> [f64; 2] {
-        [self.origin[0] + col as f64 * self.cell_size, self.origin[1] + row as f64 * self.cell_size]
+        [
+            self.origin[0] + col as f64 * self.cell_size,
+            self.origin[1] + row as f64 * self.cell_size,
+        ]
     }
 }

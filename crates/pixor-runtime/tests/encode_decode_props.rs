@@ -23,20 +23,45 @@ const YAW_TOLERANCE: f64 = 1e-6;
 const SIZE_TOLERANCE: f64 = 1e-6;
 
 /// KITTI's ROI (800 × 700 input, stride 4: 200 × 175 output cells of 0.4 m).
-const ROI: Roi = Roi { x: [0.0, 70.0], y: [-40.0, 40.0], z: [-2.5, 1.0] };
+const ROI: Roi = Roi {
+    x: [0.0, 70.0],
+    y: [-40.0, 40.0],
+    z: [-2.5, 1.0],
+};
 /// philip-huang/PIXOR's normalization (models/pixor-ph-kitti.toml).
 const PH_MEAN: [f32; REG_CHANNELS] = [0.008, 0.001, 0.202, 0.2, 0.43, 1.368];
 const PH_STD: [f32; REG_CHANNELS] = [0.866, 0.5, 0.954, 0.668, 0.09, 0.111];
 
 fn config(anchor: CellAnchor, ph_normalization: bool) -> DetectorConfig {
-    let config = test_config(ROI, Resolution { xy: 0.1, z: 0.1 }, 35, OutOfRange::Channels, anchor);
-    let (target_mean, target_std) = if ph_normalization { (PH_MEAN, PH_STD) } else { ([0.0; 6], [1.0; 6]) };
-    DetectorConfig { target_mean, target_std, pre_nms_top_k: 100, ..config }
+    let config = test_config(
+        ROI,
+        Resolution { xy: 0.1, z: 0.1 },
+        35,
+        OutOfRange::Channels,
+        anchor,
+    );
+    let (target_mean, target_std) = if ph_normalization {
+        (PH_MEAN, PH_STD)
+    } else {
+        ([0.0; 6], [1.0; 6])
+    };
+    DetectorConfig {
+        target_mean,
+        target_std,
+        pre_nms_top_k: 100,
+        ..config
+    }
 }
 
 /// A box centred in the ROI, any heading (several turns either way), pedestrian to truck.
 fn bev_box() -> impl Strategy<Value = BevBox> {
-    (ROI.x[0] as f64..ROI.x[1] as f64, ROI.y[0] as f64..ROI.y[1] as f64, -3.0 * PI..3.0 * PI, 0.3..3.0f64, 0.3..12.0f64)
+    (
+        ROI.x[0] as f64..ROI.x[1] as f64,
+        ROI.y[0] as f64..ROI.y[1] as f64,
+        -3.0 * PI..3.0 * PI,
+        0.3..3.0f64,
+        0.3..12.0f64,
+    )
         .prop_map(|(x, y, yaw, w, l)| BevBox::new(x, y, yaw, w, l))
 }
 
@@ -124,10 +149,23 @@ fn the_reference_point_follows_the_anchor() {
     let centre = Encoder::new(&config(CellAnchor::Center, false));
     let corner = Encoder::new(&config(CellAnchor::Corner, false));
     // The config's resolution is float32: 0.1 is 0.1 + 1.5e-9, so a cell is 0.4 + 6e-9 m.
-    let close = |[x, y]: [f64; 2], [ex, ey]: [f64; 2]| (x - ex).abs() < 1e-7 && (y - ey).abs() < 1e-7;
-    assert!(close(centre.cell_reference(0, 0), [0.2, -39.8]), "{:?}", centre.cell_reference(0, 0));
-    assert!(close(corner.cell_reference(0, 0), [0.0, -40.0]), "{:?}", corner.cell_reference(0, 0));
+    let close =
+        |[x, y]: [f64; 2], [ex, ey]: [f64; 2]| (x - ex).abs() < 1e-7 && (y - ey).abs() < 1e-7;
+    assert!(
+        close(centre.cell_reference(0, 0), [0.2, -39.8]),
+        "{:?}",
+        centre.cell_reference(0, 0)
+    );
+    assert!(
+        close(corner.cell_reference(0, 0), [0.0, -40.0]),
+        "{:?}",
+        corner.cell_reference(0, 0)
+    );
     // Row along y, column along x.
-    assert!(close(corner.cell_reference(2, 5), [2.0, -39.2]), "{:?}", corner.cell_reference(2, 5));
+    assert!(
+        close(corner.cell_reference(2, 5), [2.0, -39.2]),
+        "{:?}",
+        corner.cell_reference(2, 5)
+    );
     assert_eq!(corner.cell_index(2, 5), 2 * 175 + 5);
 }

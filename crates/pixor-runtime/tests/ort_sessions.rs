@@ -9,11 +9,22 @@ fn several_onnxruntime_detectors_live_side_by_side_and_after_each_other() {
     let Some(library) = ort_library() else { return };
     let path = workspace_root().join("tests/golden/pixor-tiny.onnx");
     let options = DetectorOptions {
-        backend: Backend::Onnxruntime { library: Some(library.clone()) },
+        backend: Backend::Onnxruntime {
+            library: Some(library.clone()),
+        },
         score_threshold: Some(0.0),
         ..DetectorOptions::default()
     };
-    let cloud: Vec<[f32; 4]> = (0..500).map(|i| [1.0 + (i % 50) as f32 * 0.1, -2.0 + (i / 50) as f32 * 0.3, -1.0, 0.5]).collect();
+    let cloud: Vec<[f32; 4]> = (0..500)
+        .map(|i| {
+            [
+                1.0 + (i % 50) as f32 * 0.1,
+                -2.0 + (i / 50) as f32 * 0.3,
+                -1.0,
+                0.5,
+            ]
+        })
+        .collect();
 
     let mut first = Detector::load(&path, &options).expect("first onnxruntime detector");
     let mut second = Detector::load(&path, &options).expect("a second one beside the first");
@@ -24,11 +35,22 @@ fn several_onnxruntime_detectors_live_side_by_side_and_after_each_other() {
     drop((first, second));
 
     let mut third = Detector::load(&path, &options).expect("a third after both were dropped");
-    assert_eq!(third.detect(&cloud).expect("third runs").detections.len(), a.detections.len());
+    assert_eq!(
+        third.detect(&cloud).expect("third runs").detections.len(),
+        a.detections.len()
+    );
 
     // The library stays loaded: naming another one in the same process is a clear error.
     let other = tempfile::NamedTempFile::new().unwrap();
-    let options = DetectorOptions { backend: Backend::Onnxruntime { library: Some(other.path().to_path_buf()) }, ..options };
-    let message = Detector::load(&path, &options).err().expect("a second library is refused").to_string();
+    let options = DetectorOptions {
+        backend: Backend::Onnxruntime {
+            library: Some(other.path().to_path_buf()),
+        },
+        ..options
+    };
+    let message = Detector::load(&path, &options)
+        .err()
+        .expect("a second library is refused")
+        .to_string();
     assert!(message.contains("already loaded from"), "{message}");
 }

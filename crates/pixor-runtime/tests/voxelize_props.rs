@@ -15,13 +15,19 @@ use std::collections::HashSet;
 mod common;
 
 use common::test_config;
-use pixor_config::{axis_cells, cell_index, CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
+use pixor_config::{
+    axis_cells, cell_index, CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi,
+};
 use pixor_runtime::voxelize::{voxelize_naive, VoxelStats, VoxelizeError, Voxelizer};
 use proptest::prelude::*;
 
 /// A 3.2 m × 3.2 m ROI (32 × 32 cells) with KITTI's heights: small enough for hundreds
 /// of cases, with y straddling 0 so that −0.0 and subnormals land on a cell border.
-const ROI: Roi = Roi { x: [0.0, 3.2], y: [-1.6, 1.6], z: [-2.5, 1.0] };
+const ROI: Roi = Roi {
+    x: [0.0, 3.2],
+    y: [-1.6, 1.6],
+    z: [-2.5, 1.0],
+};
 const RESOLUTION: Resolution = Resolution { xy: 0.1, z: 0.1 };
 const SLICES: usize = 35;
 /// Cell borders are drawn along ±this many metres beyond the ROI, uniform values too.
@@ -39,7 +45,10 @@ fn config(out_of_range: OutOfRange) -> DetectorConfig {
         OutOfRange::Channels => CellAnchor::Center,
         OutOfRange::Drop => CellAnchor::Corner,
     };
-    DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, RESOLUTION, SLICES, out_of_range, anchor) }
+    DetectorConfig {
+        pre_nms_top_k: 100,
+        ..test_config(ROI, RESOLUTION, SLICES, out_of_range, anchor)
+    }
 }
 
 /// The next float towards −∞ (`f32::next_down`, stable only from Rust 1.86).
@@ -83,7 +92,11 @@ fn order_key(v: f32) -> u32 {
 }
 
 fn from_order_key(key: u32) -> f32 {
-    f32::from_bits(if key >> 31 == 1 { key & 0x7fff_ffff } else { !key })
+    f32::from_bits(if key >> 31 == 1 {
+        key & 0x7fff_ffff
+    } else {
+        !key
+    })
 }
 
 /// The first float of cell `k` along an axis, by the contract's own arithmetic
@@ -136,7 +149,12 @@ fn reflectance() -> impl Strategy<Value = f32> {
 }
 
 fn point() -> impl Strategy<Value = [f32; 4]> {
-    (axis_value(ROI.x, RESOLUTION.xy), axis_value(ROI.y, RESOLUTION.xy), axis_value(ROI.z, RESOLUTION.z), reflectance())
+    (
+        axis_value(ROI.x, RESOLUTION.xy),
+        axis_value(ROI.y, RESOLUTION.xy),
+        axis_value(ROI.z, RESOLUTION.z),
+        reflectance(),
+    )
         .prop_map(|(x, y, z, r)| [x, y, z, r])
 }
 
@@ -164,14 +182,16 @@ fn frame() -> impl Strategy<Value = Frame> {
         prop::bool::weighted(0.2),
         prop::bool::weighted(0.3),
     )
-        .prop_map(|(picked, bulk, bulk_seed, fresh_buffer, refused_call_first, columns_only)| Frame {
-            picked,
-            bulk,
-            bulk_seed,
-            fresh_buffer,
-            refused_call_first,
-            columns_only,
-        })
+        .prop_map(
+            |(picked, bulk, bulk_seed, fresh_buffer, refused_call_first, columns_only)| Frame {
+                picked,
+                bulk,
+                bulk_seed,
+                fresh_buffer,
+                refused_call_first,
+                columns_only,
+            },
+        )
 }
 
 /// SplitMix64 in [0, 1): the bulk points are many, so they come from a seed rather
@@ -189,11 +209,16 @@ impl Frame {
     /// so that means over many points (summed in file order) are exercised.
     fn cloud(&self) -> Vec<[f32; 4]> {
         let mut state = self.bulk_seed;
-        let span = |state: &mut u64, [lo, hi]: [f32; 2]| lo - MARGIN + (hi - lo + 2.0 * MARGIN) * unit(state);
+        let span = |state: &mut u64, [lo, hi]: [f32; 2]| {
+            lo - MARGIN + (hi - lo + 2.0 * MARGIN) * unit(state)
+        };
         let bulk: Vec<[f32; 4]> = (0..self.bulk)
             .map(|k| {
                 let (x, y) = if k % 2 == 0 {
-                    (ROI.x[0] + 0.05 + 0.1 * (k % 7) as f32, ROI.y[0] + 0.05 + 0.1 * (k % 3) as f32)
+                    (
+                        ROI.x[0] + 0.05 + 0.1 * (k % 7) as f32,
+                        ROI.y[0] + 0.05 + 0.1 * (k % 3) as f32,
+                    )
                 } else {
                     (span(&mut state, ROI.x), span(&mut state, ROI.y))
                 };
@@ -204,7 +229,12 @@ impl Frame {
         let mut picked: Vec<(usize, [f32; 4])> = self
             .picked
             .iter()
-            .map(|&p| (((unit(&mut state) * (bulk.len() + 1) as f32) as usize).min(bulk.len()), p))
+            .map(|&p| {
+                (
+                    ((unit(&mut state) * (bulk.len() + 1) as f32) as usize).min(bulk.len()),
+                    p,
+                )
+            })
             .collect();
         picked.sort_by_key(|&(at, _)| at);
         let mut points = Vec::with_capacity(bulk.len() + picked.len());
@@ -224,7 +254,10 @@ impl Frame {
 fn contract_stats(config: &DetectorConfig, points: &[[f32; 4]]) -> VoxelStats {
     let layout = config.layout().unwrap();
     let (width, height) = config.grid_xy();
-    let mut stats = VoxelStats { points: points.len(), ..VoxelStats::default() };
+    let mut stats = VoxelStats {
+        points: points.len(),
+        ..VoxelStats::default()
+    };
     let mut occupied = HashSet::new();
     for &[x, y, z, r] in points {
         if ![x, y, z, r].iter().all(|v| v.is_finite()) {
@@ -232,8 +265,11 @@ fn contract_stats(config: &DetectorConfig, points: &[[f32; 4]]) -> VoxelStats {
             continue;
         }
         let index = |v, min, res| cell_index(v, min, res).expect("finite values give an index");
-        let (ix, iy, iz) =
-            (index(x, ROI.x[0], RESOLUTION.xy), index(y, ROI.y[0], RESOLUTION.xy), index(z, ROI.z[0], RESOLUTION.z));
+        let (ix, iy, iz) = (
+            index(x, ROI.x[0], RESOLUTION.xy),
+            index(y, ROI.y[0], RESOLUTION.xy),
+            index(z, ROI.z[0], RESOLUTION.z),
+        );
         if !(0..width as i64).contains(&ix) || !(0..height as i64).contains(&iy) {
             stats.outside_grid += 1;
             continue;
@@ -249,7 +285,12 @@ fn contract_stats(config: &DetectorConfig, points: &[[f32; 4]]) -> VoxelStats {
 }
 
 /// Panics naming the first differing element, as (channel, row, column).
-fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], naive: &[f32]) -> Result<(), TestCaseError> {
+fn assert_same_bits(
+    label: &str,
+    shape: [usize; 4],
+    ours: &[f32],
+    naive: &[f32],
+) -> Result<(), TestCaseError> {
     prop_assert_eq!(ours.len(), naive.len(), "{}: lengths", label);
     let [_, _, height, width] = shape;
     if let Some(i) = (0..ours.len()).find(|&i| ours[i].to_bits() != naive[i].to_bits()) {
@@ -279,13 +320,25 @@ fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), Test
 /// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask
 /// takes two words.
 const FINE_SLICES: usize = 112;
-const FINE_Z: Resolution = Resolution { xy: 0.1, z: 0.031_25 };
+const FINE_Z: Resolution = Resolution {
+    xy: 0.1,
+    z: 0.031_25,
+};
 
 /// As [`check_sequence`], with `FINE_SLICES` height slices, frame k voxelized in a pool
 /// of `threads[k % threads.len()]` threads (so with that many groups of planes written in
 /// parallel, changing from one frame to the next).
 fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
-    let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, FINE_Z, FINE_SLICES, OutOfRange::Channels, CellAnchor::Center) };
+    let config = DetectorConfig {
+        pre_nms_top_k: 100,
+        ..test_config(
+            ROI,
+            FINE_Z,
+            FINE_SLICES,
+            OutOfRange::Channels,
+            CellAnchor::Center,
+        )
+    };
     check_config_sequence(&config, frames, &pools(threads))
 }
 
@@ -297,17 +350,38 @@ const MID_SLICES: usize = 56;
 const MID_Z: Resolution = Resolution { xy: 0.1, z: 0.0625 };
 
 fn check_mid_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
-    let config = DetectorConfig { pre_nms_top_k: 100, ..test_config(ROI, MID_Z, MID_SLICES, OutOfRange::Channels, CellAnchor::Center) };
+    let config = DetectorConfig {
+        pre_nms_top_k: 100,
+        ..test_config(
+            ROI,
+            MID_Z,
+            MID_SLICES,
+            OutOfRange::Channels,
+            CellAnchor::Center,
+        )
+    };
     check_config_sequence(&config, frames, &pools(threads))
 }
 
 /// One rayon pool per thread count.
 fn pools(threads: &[usize]) -> Vec<rayon::ThreadPool> {
-    threads.iter().map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()).collect()
+    threads
+        .iter()
+        .map(|&n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+        })
+        .collect()
 }
 
 /// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are none.
-fn check_config_sequence(config: &DetectorConfig, frames: &[Frame], pools: &[rayon::ThreadPool]) -> Result<(), TestCaseError> {
+fn check_config_sequence(
+    config: &DetectorConfig,
+    frames: &[Frame],
+    pools: &[rayon::ThreadPool],
+) -> Result<(), TestCaseError> {
     let out_of_range = config.layout().unwrap().out_of_range;
     let config = config.clone();
     let mut voxelizer = Voxelizer::new(&config).unwrap();
@@ -318,28 +392,43 @@ fn check_config_sequence(config: &DetectorConfig, frames: &[Frame], pools: &[ray
         if frame.refused_call_first {
             let mut short = vec![0.0f32; voxelizer.tensor_len() - 1];
             let refused = voxelizer.voxelize(&points, &mut short);
-            prop_assert!(matches!(refused, Err(VoxelizeError::BufferLength { .. })), "{}: {:?}", label, refused);
+            prop_assert!(
+                matches!(refused, Err(VoxelizeError::BufferLength { .. })),
+                "{}: {:?}",
+                label,
+                refused
+            );
         }
         if frame.fresh_buffer {
             bev = vec![0.0f32; voxelizer.tensor_len()];
         }
         let naive = voxelize_naive(&config, &points).unwrap();
         let pool = pools.get(k % pools.len().max(1));
-        let in_pool = |f: &mut (dyn FnMut() -> Result<VoxelStats, VoxelizeError> + Send)| match pool {
+        let in_pool = |f: &mut (dyn FnMut() -> Result<VoxelStats, VoxelizeError> + Send)| match pool
+        {
             Some(pool) => pool.install(f),
             None => f(),
         };
         let stats = if frame.columns_only {
             let before = bev.clone();
             let stats = in_pool(&mut || voxelizer.voxelize_columns(&points)).unwrap();
-            prop_assert!(bev == before, "{}: a columns-only call left the buffer alone", label);
+            prop_assert!(
+                bev == before,
+                "{}: a columns-only call left the buffer alone",
+                label
+            );
             let columns = voxelizer.columns();
             let cells: HashSet<u32> = columns.iter().map(|c| c.cell()).collect();
             prop_assert_eq!(cells.len(), columns.len(), "{}: each column once", label);
             prop_assert_eq!(columns.len(), stats.occupied_columns, "{}: columns", label);
             let mut expanded = vec![0.0f32; voxelizer.tensor_len()];
             columns.write_into(&mut expanded);
-            assert_same_bits(&format!("{label} (columns)"), voxelizer.shape(), &expanded, &naive)?;
+            assert_same_bits(
+                &format!("{label} (columns)"),
+                voxelizer.shape(),
+                &expanded,
+                &naive,
+            )?;
             stats
         } else {
             let stats = in_pool(&mut || voxelizer.voxelize(&points, &mut bev)).unwrap();
@@ -391,15 +480,32 @@ fn the_border_strategy_produces_exact_borders_and_their_neighbours() {
     use proptest::test_runner::TestRunner;
     let mut runner = TestRunner::deterministic();
     let strategy = axis_value(ROI.x, RESOLUTION.xy);
-    let values: Vec<f32> = (0..4000).map(|_| strategy.new_tree(&mut runner).unwrap().current()).collect();
+    let values: Vec<f32> = (0..4000)
+        .map(|_| strategy.new_tree(&mut runner).unwrap().current())
+        .collect();
     let has = |wanted: f32| values.iter().any(|v| v.to_bits() == wanted.to_bits());
-    for wanted in [ROI.x[0], -0.0, next_down(ROI.x[1]), ROI.x[1], f32::from_bits(1), 3e38, f32::INFINITY] {
-        assert!(has(wanted), "{wanted:e} ({:#010x}) never drawn", wanted.to_bits());
+    for wanted in [
+        ROI.x[0],
+        -0.0,
+        next_down(ROI.x[1]),
+        ROI.x[1],
+        f32::from_bits(1),
+        3e38,
+        f32::INFINITY,
+    ] {
+        assert!(
+            has(wanted),
+            "{wanted:e} ({:#010x}) never drawn",
+            wanted.to_bits()
+        );
     }
     assert!(values.iter().any(|v| v.is_nan()), "NaN never drawn");
     let border = exact_border(ROI.x[0], RESOLUTION.xy, 5);
     assert_eq!(cell_index(border, ROI.x[0], RESOLUTION.xy), Some(5));
-    assert_eq!(cell_index(next_down(border), ROI.x[0], RESOLUTION.xy), Some(4));
+    assert_eq!(
+        cell_index(next_down(border), ROI.x[0], RESOLUTION.xy),
+        Some(4)
+    );
     assert!(
         has(border) && has(next_down(border)) && has(next_up(border)),
         "border {border:e} or its neighbours never drawn"

@@ -11,7 +11,9 @@ use std::time::Instant;
 
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
 use pixor_runtime::voxelize::{classification_path, voxelize_naive, VoxelizeError, Voxelizer};
-use support::{assert_same_bits, config, paper, philip_huang, read_bin, stem, write_bin, Reference, KITTI_ROI};
+use support::{
+    assert_same_bits, config, paper, philip_huang, read_bin, stem, write_bin, Reference, KITTI_ROI,
+};
 
 /// The test command runs this file again under `PIXOR_VOXELIZE_SIMD=sse4.1` and `none`:
 /// those runs must test the path they name, and a plain run the CPU's best.
@@ -24,7 +26,8 @@ fn the_classification_path_is_the_best_the_cpu_has_or_the_one_named() {
         Ok("sse4.1") => assert_eq!(path, "sse4.1", "every x86-64 CPU this runs on has SSE4.1"),
         #[cfg(target_arch = "x86_64")]
         _ => {
-            let avx512 = std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt");
+            let avx512 = std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("popcnt");
             assert_eq!(path, if avx512 { "avx512" } else { "sse4.1" });
         }
         #[cfg(not(target_arch = "x86_64"))]
@@ -34,7 +37,9 @@ fn the_classification_path_is_the_best_the_cpu_has_or_the_one_named() {
 
 #[test]
 fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
-    let Some(python) = pixor_testkit::python() else { return };
+    let Some(python) = pixor_testkit::python() else {
+        return;
+    };
     let files = pixor_testkit::kitti_velodyne_files();
     for config in [paper(), philip_huang()] {
         let mut voxelizer = Voxelizer::new(&config).unwrap();
@@ -44,7 +49,11 @@ fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
         folders.dedup();
         for folder in folders {
             let work = tempfile::tempdir().unwrap();
-            let bins: Vec<PathBuf> = files.iter().filter(|f| f.parent() == Some(folder)).cloned().collect();
+            let bins: Vec<PathBuf> = files
+                .iter()
+                .filter(|f| f.parent() == Some(folder))
+                .cloned()
+                .collect();
             let reference = Reference::run(&python, &config, work.path(), &bins);
             // One voxelizer and one buffer across all frames: each frame clears only
             // what the previous one wrote.
@@ -53,9 +62,17 @@ fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
                 let started = Instant::now();
                 let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
                 let elapsed = started.elapsed();
-                let label = format!("{} ({:?})", bin.display(), config.layout().unwrap().out_of_range);
+                let label = format!(
+                    "{} ({:?})",
+                    bin.display(),
+                    config.layout().unwrap().out_of_range
+                );
                 // Informational only: other tests run alongside, and the first frame faults pages in.
-                println!("{label}: {} points in {:.2} ms", points.len(), elapsed.as_secs_f64() * 1e3);
+                println!(
+                    "{label}: {} points in {:.2} ms",
+                    points.len(),
+                    elapsed.as_secs_f64() * 1e3
+                );
                 let (shape, expected) = reference.tensor(&stem(bin));
                 assert_eq!(shape, voxelizer.shape(), "{label}: reference shape");
                 assert_same_bits(&label, voxelizer.shape(), &bev, &expected);
@@ -120,10 +137,21 @@ fn crafted_cloud() -> (Vec<[f32; 4]>, usize) {
     // Values on or near cell boundaries all over the grid.
     for k in 0..=700 {
         let step = k as f32 * 0.1;
-        points.push([step, y0 + step, z0 + (k % 37) as f32 * 0.1, (k % 100) as f32 / 100.0]);
+        points.push([
+            step,
+            y0 + step,
+            z0 + (k % 37) as f32 * 0.1,
+            (k % 100) as f32 / 100.0,
+        ]);
     }
     let finite = points.len();
-    let bad = [f32::NAN, -f32::NAN, f32::from_bits(0xffc0_0001), f32::INFINITY, f32::NEG_INFINITY];
+    let bad = [
+        f32::NAN,
+        -f32::NAN,
+        f32::from_bits(0xffc0_0001),
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    ];
     for value in bad {
         for axis in 0..4 {
             let mut point = [10.05, 0.05, 0.0, 0.5];
@@ -145,12 +173,18 @@ fn element(config: &DetectorConfig, channel: usize, [x, y]: [f32; 2]) -> usize {
 
 #[test]
 fn crafted_clouds_match_the_numpy_reference_bit_for_bit() {
-    let Some(python) = pixor_testkit::python() else { return };
+    let Some(python) = pixor_testkit::python() else {
+        return;
+    };
     let (cloud, non_finite) = crafted_cloud();
     let reversed: Vec<[f32; 4]> = cloud.iter().rev().copied().collect();
     for config in [paper(), philip_huang()] {
         let work = tempfile::tempdir().unwrap();
-        let frames = [("crafted", &cloud), ("empty", &Vec::new()), ("reversed", &reversed)];
+        let frames = [
+            ("crafted", &cloud),
+            ("empty", &Vec::new()),
+            ("reversed", &reversed),
+        ];
         let bins: Vec<PathBuf> = frames
             .iter()
             .map(|(name, points)| {
@@ -176,16 +210,21 @@ fn crafted_clouds_match_the_numpy_reference_bit_for_bit() {
             );
             assert_eq!(stats, reference.stats(name), "{label}: stats");
             if points.is_empty() {
-                assert!(bev.iter().all(|v| v.to_bits() == 0), "{label}: an empty cloud leaves +0.0 everywhere");
+                assert!(
+                    bev.iter().all(|v| v.to_bits() == 0),
+                    "{label}: an empty cloud leaves +0.0 everywhere"
+                );
                 continue;
             }
             assert_eq!(stats.non_finite, non_finite, "{label}: non-finite points");
             // A point exactly at z max is 'above' (iz = nz), alone in its column.
             let (slices, mean) = (layout.height_slices, layout.reflectance_channel());
-            let column: Vec<f32> =
-                (0..layout.channel_count()).map(|c| bev[element(&config, c, Z_MAX_COLUMN)]).collect();
-            let only_points_below_and_above: Vec<f32> =
-                (0..layout.channel_count()).map(|c| bev[element(&config, c, OUT_OF_HEIGHT_COLUMN)]).collect();
+            let column: Vec<f32> = (0..layout.channel_count())
+                .map(|c| bev[element(&config, c, Z_MAX_COLUMN)])
+                .collect();
+            let only_points_below_and_above: Vec<f32> = (0..layout.channel_count())
+                .map(|c| bev[element(&config, c, OUT_OF_HEIGHT_COLUMN)])
+                .collect();
             match layout.out_of_range {
                 OutOfRange::Channels => {
                     let mut expected = vec![0.0; layout.channel_count()];
@@ -196,10 +235,16 @@ fn crafted_clouds_match_the_numpy_reference_bit_for_bit() {
                     expected[slices] = 1.0;
                     expected[slices + 1] = 1.0;
                     expected[mean] = ((0.9f32 as f64 + 0.1f32 as f64) / 2.0) as f32;
-                    assert_eq!(only_points_below_and_above, expected, "{label}: the out-of-height column");
+                    assert_eq!(
+                        only_points_below_and_above, expected,
+                        "{label}: the out-of-height column"
+                    );
                 }
                 OutOfRange::Drop => {
-                    assert!(column.iter().all(|&v| v == 0.0), "{label}: z max point not dropped: {column:?}");
+                    assert!(
+                        column.iter().all(|&v| v == 0.0),
+                        "{label}: z max point not dropped: {column:?}"
+                    );
                     assert!(
                         only_points_below_and_above.iter().all(|&v| v == 0.0),
                         "{label}: {only_points_below_and_above:?}"
@@ -236,7 +281,11 @@ fn random_cloud(rng: &mut Rng, roi: &Roi, len: usize) -> Vec<[f32; 4]> {
             } else {
                 (rng.range(widen(roi.x)), rng.range(widen(roi.y)))
             };
-            let z = if k % 101 == 0 { f32::NAN } else { rng.range(widen(roi.z)) };
+            let z = if k % 101 == 0 {
+                f32::NAN
+            } else {
+                rng.range(widen(roi.z))
+            };
             [x, y, z, rng.unit()]
         })
         .collect()
@@ -244,18 +293,30 @@ fn random_cloud(rng: &mut Rng, roi: &Roi, len: usize) -> Vec<[f32; 4]> {
 
 #[test]
 fn reused_voxelizer_matches_the_naive_one_frame_after_frame() {
-    let roi = Roi { x: [0.0, 6.4], y: [-3.2, 3.2], z: [-1.0, 1.0] };
+    let roi = Roi {
+        x: [0.0, 6.4],
+        y: [-3.2, 3.2],
+        z: [-1.0, 1.0],
+    };
     let resolution = Resolution { xy: 0.1, z: 0.25 };
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
         let config = config(roi, resolution, 8, out_of_range, CellAnchor::Center);
         let mut voxelizer = Voxelizer::new(&config).unwrap();
         let mut bev = vec![0.0f32; voxelizer.tensor_len()];
-        for (frame, len) in [3000, 0, 500, 17, 20_000, 1200, 1200].into_iter().enumerate() {
+        for (frame, len) in [3000, 0, 500, 17, 20_000, 1200, 1200]
+            .into_iter()
+            .enumerate()
+        {
             let points = random_cloud(&mut rng, &roi, len);
             let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
             let naive = voxelize_naive(&config, &points).unwrap();
-            assert_same_bits(&format!("frame {frame} ({out_of_range:?})"), voxelizer.shape(), &bev, &naive);
+            assert_same_bits(
+                &format!("frame {frame} ({out_of_range:?})"),
+                voxelizer.shape(),
+                &bev,
+                &naive,
+            );
             assert_eq!(stats.points, len);
         }
     }
@@ -271,12 +332,18 @@ fn wrong_buffer_is_an_error_that_leaves_the_voxelizer_usable() {
     assert!(matches!(err, VoxelizeError::BufferLength { .. }), "{err}");
     let message = err.to_string();
     assert!(
-        message.contains(&(voxelizer.tensor_len() - 1).to_string()) && message.contains("[1, 38, 800, 700]"),
+        message.contains(&(voxelizer.tensor_len() - 1).to_string())
+            && message.contains("[1, 38, 800, 700]"),
         "{message}"
     );
     let mut bev = vec![0.0f32; voxelizer.tensor_len()];
     voxelizer.voxelize(&points, &mut bev).unwrap();
-    assert_same_bits("after the error", voxelizer.shape(), &bev, &voxelize_naive(&config, &points).unwrap());
+    assert_same_bits(
+        "after the error",
+        voxelizer.shape(),
+        &bev,
+        &voxelize_naive(&config, &points).unwrap(),
+    );
 }
 
 #[test]
@@ -284,6 +351,9 @@ fn inconsistent_config_is_refused() {
     let mut config = paper();
     config.input_shape[3] = 704;
     let err = Voxelizer::new(&config).unwrap_err();
-    assert!(matches!(err, VoxelizeError::Config(_)) && err.to_string().contains("704"), "{err}");
+    assert!(
+        matches!(err, VoxelizeError::Config(_)) && err.to_string().contains("704"),
+        "{err}"
+    );
     assert!(voxelize_naive(&config, &[]).is_err());
 }

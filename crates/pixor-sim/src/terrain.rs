@@ -116,7 +116,11 @@ impl Terrain {
             return None;
         }
         let plane_height = -MOUNT_HEIGHT + self.slope[0] * ox + self.slope[1] * oy + raise;
-        let offset: f64 = self.ripples.iter().map(|r| r.amplitude * r.phase.sin()).sum();
+        let offset: f64 = self
+            .ripples
+            .iter()
+            .map(|r| r.amplitude * r.phase.sin())
+            .sum();
         let raise = raise - offset;
         let bound = self.ripple_bound();
         let t_first = ((plane_height + bound - oz) / descent).max(0.0);

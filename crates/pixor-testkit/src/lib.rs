@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().expect("workspace root exists")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("workspace root exists")
 }
 
 /// `../shared/data/kitti` beside the workspace, or `PIXOR_KITTI_DIR`.
@@ -39,7 +42,11 @@ pub fn kitti_velodyne_files() -> Vec<PathBuf> {
         }
     }
     files.sort();
-    assert!(!files.is_empty(), "no velodyne files under {}", kitti_dir().display());
+    assert!(
+        !files.is_empty(),
+        "no velodyne files under {}",
+        kitti_dir().display()
+    );
     files
 }
 
@@ -58,19 +65,33 @@ pub fn python() -> Option<PathBuf> {
         return Some(candidate);
     }
     if python_required() {
-        panic!("PIXOR_REQUIRE_PYTHON=1 but no interpreter at {}", candidate.display());
+        panic!(
+            "PIXOR_REQUIRE_PYTHON=1 but no interpreter at {}",
+            candidate.display()
+        );
     }
-    eprintln!("SKIPPED: no Python verification environment at {} (run .ci/run or set PIXOR_PYTHON)", candidate.display());
+    eprintln!(
+        "SKIPPED: no Python verification environment at {} (run .ci/run or set PIXOR_PYTHON)",
+        candidate.display()
+    );
     None
 }
 
 /// Runs `tools/<script>` with `args`, panicking with its stderr on failure; returns stdout.
 pub fn run_tool(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> String {
     let path = workspace_root().join("tools").join(script);
-    let out = Command::new(python).arg(&path).args(args).output().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let out = Command::new(python)
+        .arg(&path)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     if !out.status.success() {
-        panic!("{script} failed ({}):\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+        panic!(
+            "{script} failed ({}):\n{stdout}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     stdout
 }
@@ -82,23 +103,33 @@ pub fn ort_library() -> Option<PathBuf> {
         return Some(PathBuf::from(p));
     }
     let lib = workspace_root().join(".venv/lib");
-    let found = std::fs::read_dir(&lib).into_iter().flatten().flatten().find_map(|python| {
-        let capi = python.path().join("site-packages/onnxruntime/capi");
-        let mut libs: Vec<PathBuf> = std::fs::read_dir(capi)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("libonnxruntime.so")))
-            .collect();
-        libs.sort();
-        libs.pop()
-    });
+    let found = std::fs::read_dir(&lib)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .find_map(|python| {
+            let capi = python.path().join("site-packages/onnxruntime/capi");
+            let mut libs: Vec<PathBuf> = std::fs::read_dir(capi)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("libonnxruntime.so"))
+                })
+                .collect();
+            libs.sort();
+            libs.pop()
+        });
     if found.is_none() {
         if python_required() {
             panic!("PIXOR_REQUIRE_PYTHON=1 but no libonnxruntime.so under {} (and ORT_DYLIB_PATH unset)", lib.display());
         }
-        eprintln!("SKIPPED: no onnxruntime library under {} (run .ci/run or set ORT_DYLIB_PATH)", lib.display());
+        eprintln!(
+            "SKIPPED: no onnxruntime library under {} (run .ci/run or set ORT_DYLIB_PATH)",
+            lib.display()
+        );
     }
     found
 }

@@ -30,12 +30,27 @@ pub struct BevBoxData {
 
 impl ScoredBox {
     pub fn new(b: BevBox, score: f64) -> Self {
-        ScoredBox { bbox: BevBoxData { x: b.x, y: b.y, yaw: b.yaw, w: b.w, l: b.l }, score }
+        ScoredBox {
+            bbox: BevBoxData {
+                x: b.x,
+                y: b.y,
+                yaw: b.yaw,
+                w: b.w,
+                l: b.l,
+            },
+            score,
+        }
     }
 
     fn bev(&self) -> BevBox {
         let b = self.bbox;
-        BevBox { x: b.x, y: b.y, yaw: b.yaw, w: b.w, l: b.l }
+        BevBox {
+            x: b.x,
+            y: b.y,
+            yaw: b.yaw,
+            w: b.w,
+            l: b.l,
+        }
     }
 }
 
@@ -59,7 +74,10 @@ impl Decisions {
     /// The score below which a side did not consider a box: the threshold, or the
     /// lowest candidate when the top-k cut filled the list.
     fn floor(&self, candidates: &[ScoredBox]) -> f64 {
-        let lowest = candidates.iter().map(|c| c.score).fold(f64::INFINITY, f64::min);
+        let lowest = candidates
+            .iter()
+            .map(|c| c.score)
+            .fold(f64::INFINITY, f64::min);
         if candidates.len() >= self.pre_nms_top_k {
             lowest.max(self.score_threshold)
         } else {
@@ -98,11 +116,20 @@ pub struct DetectionsReport {
 /// linked pair whose scores are that close. Every box above the floor must also have
 /// been among the other side's candidates: a box the other side never proposed is a
 /// real difference, however it overlaps.
-fn explain(ours: &[ScoredBox], theirs: &[ScoredBox], sets: (BoxSets, BoxSets), decisions: &Decisions) -> (Vec<bool>, Vec<bool>) {
-    let floor = decisions.floor(sets.0.candidates).max(decisions.floor(sets.1.candidates));
+fn explain(
+    ours: &[ScoredBox],
+    theirs: &[ScoredBox],
+    sets: (BoxSets, BoxSets),
+    decisions: &Decisions,
+) -> (Vec<bool>, Vec<bool>) {
+    let floor = decisions
+        .floor(sets.0.candidates)
+        .max(decisions.floor(sets.1.candidates));
     let at_floor = |b: &ScoredBox| b.score <= floor + SCORE_TOL;
     let proposed = |b: &ScoredBox, candidates: &[ScoredBox]| {
-        candidates.iter().any(|c| (c.score - b.score).abs() <= SCORE_TOL && iou(&c.bev(), &b.bev()) >= MATCH_IOU)
+        candidates
+            .iter()
+            .any(|c| (c.score - b.score).abs() <= SCORE_TOL && iou(&c.bev(), &b.bev()) >= MATCH_IOU)
     };
     // Union-find over ours (0..n) then theirs (n..n+m).
     let n = ours.len();
@@ -137,15 +164,27 @@ fn explain(ours: &[ScoredBox], theirs: &[ScoredBox], sets: (BoxSets, BoxSets), d
         let r = root(&mut parent, i);
         at_floor(b) || (group_seeded[r] && proposed(b, other))
     };
-    let ours_ok = ours.iter().enumerate().map(|(i, b)| ok(i, b, sets.1.candidates)).collect();
-    let theirs_ok = theirs.iter().enumerate().map(|(j, b)| ok(n + j, b, sets.0.candidates)).collect();
+    let ours_ok = ours
+        .iter()
+        .enumerate()
+        .map(|(i, b)| ok(i, b, sets.1.candidates))
+        .collect();
+    let theirs_ok = theirs
+        .iter()
+        .enumerate()
+        .map(|(j, b)| ok(n + j, b, sets.0.candidates))
+        .collect();
     (ours_ok, theirs_ok)
 }
 
 /// Matches greedily by descending IoU, each box at most once, pairs below
 /// [`MATCH_IOU`] never. Greedy is exact here: at IoU ≥ 0.99 a box can overlap
 /// another candidate that much only if NMS let two near-duplicates through.
-pub fn compare_detections(ours_sets: BoxSets, reference_sets: BoxSets, decisions: &Decisions) -> DetectionsReport {
+pub fn compare_detections(
+    ours_sets: BoxSets,
+    reference_sets: BoxSets,
+    decisions: &Decisions,
+) -> DetectionsReport {
     let (ours, reference) = (ours_sets.kept, reference_sets.kept);
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for (i, a) in ours.iter().enumerate() {
@@ -179,19 +218,42 @@ pub fn compare_detections(ours_sets: BoxSets, reference_sets: BoxSets, decisions
         used_ref[j] = true;
         report.matched += 1;
         report.worst_iou = report.worst_iou.min(v);
-        report.max_score_diff = report.max_score_diff.max((ours[i].score - reference[j].score).abs());
+        report.max_score_diff = report
+            .max_score_diff
+            .max((ours[i].score - reference[j].score).abs());
         let (a, b) = (ours[i].bbox, reference[j].bbox);
         report.max_centre_diff_m = report.max_centre_diff_m.max((a.x - b.x).hypot(a.y - b.y));
     }
-    let unmatched = |boxes: &'_ [ScoredBox], used: &[bool]| -> Vec<ScoredBox> { boxes.iter().zip(used).filter(|(_, &u)| !u).map(|(b, _)| *b).collect() };
+    let unmatched = |boxes: &'_ [ScoredBox], used: &[bool]| -> Vec<ScoredBox> {
+        boxes
+            .iter()
+            .zip(used)
+            .filter(|(_, &u)| !u)
+            .map(|(b, _)| *b)
+            .collect()
+    };
     let (lone_ours, lone_ref) = (unmatched(ours, &used_ours), unmatched(reference, &used_ref));
-    let (ours_ok, ref_ok) = explain(&lone_ours, &lone_ref, (ours_sets, reference_sets), decisions);
-    let keep_unexplained = |lone: Vec<ScoredBox>, ok: Vec<bool>| -> Vec<ScoredBox> { lone.into_iter().zip(ok).filter(|(_, ok)| !ok).map(|(b, _)| b).collect() };
+    let (ours_ok, ref_ok) = explain(
+        &lone_ours,
+        &lone_ref,
+        (ours_sets, reference_sets),
+        decisions,
+    );
+    let keep_unexplained = |lone: Vec<ScoredBox>, ok: Vec<bool>| -> Vec<ScoredBox> {
+        lone.into_iter()
+            .zip(ok)
+            .filter(|(_, ok)| !ok)
+            .map(|(b, _)| b)
+            .collect()
+    };
     let bad_ours = keep_unexplained(lone_ours.clone(), ours_ok);
     let bad_ref = keep_unexplained(lone_ref.clone(), ref_ok);
     report.ambiguous_ours = lone_ours.len() - bad_ours.len();
     report.ambiguous_reference = lone_ref.len() - bad_ref.len();
-    report.ok = bad_ours.is_empty() && bad_ref.is_empty() && report.max_score_diff <= SCORE_TOL && report.max_centre_diff_m <= CENTRE_TOL_M;
+    report.ok = bad_ours.is_empty()
+        && bad_ref.is_empty()
+        && report.max_score_diff <= SCORE_TOL
+        && report.max_centre_diff_m <= CENTRE_TOL_M;
     report.unexplained_ours = bad_ours.into_iter().take(LISTED_BOXES).collect();
     report.unexplained_reference = bad_ref.into_iter().take(LISTED_BOXES).collect();
     report
@@ -201,16 +263,39 @@ pub fn compare_detections(ours_sets: BoxSets, reference_sets: BoxSets, decisions
 mod tests {
     use super::*;
 
-    const DECISIONS: Decisions = Decisions { score_threshold: 0.5, nms_iou: 0.1, pre_nms_top_k: 1000 };
+    const DECISIONS: Decisions = Decisions {
+        score_threshold: 0.5,
+        nms_iou: 0.1,
+        pre_nms_top_k: 1000,
+    };
 
     /// Each side proposed the union of both kept sets.
     fn compare(a: &[ScoredBox], b: &[ScoredBox]) -> DetectionsReport {
         let candidates: Vec<ScoredBox> = a.iter().chain(b).copied().collect();
-        compare_detections(BoxSets { kept: a, candidates: &candidates }, BoxSets { kept: b, candidates: &candidates }, &DECISIONS)
+        compare_detections(
+            BoxSets {
+                kept: a,
+                candidates: &candidates,
+            },
+            BoxSets {
+                kept: b,
+                candidates: &candidates,
+            },
+            &DECISIONS,
+        )
     }
 
     fn car(x: f64, y: f64, score: f64) -> ScoredBox {
-        ScoredBox::new(BevBox { x, y, yaw: 0.3, w: 1.6, l: 3.9 }, score)
+        ScoredBox::new(
+            BevBox {
+                x,
+                y,
+                yaw: 0.3,
+                w: 1.6,
+                l: 3.9,
+            },
+            score,
+        )
     }
 
     #[test]
@@ -236,8 +321,27 @@ mod tests {
     fn a_box_moved_by_a_decimetre_is_no_match() {
         // Shifting a 3.9 m box 0.1 m along its length leaves IoU 3.8/4.0 = 0.95.
         let a = [car(10.0, 0.0, 0.9)];
-        let b = [ScoredBox::new(BevBox { x: 10.0 + 0.1 * 0.3f64.cos(), y: 0.1 * 0.3f64.sin(), yaw: 0.3, w: 1.6, l: 3.9 }, 0.9)];
-        let r = compare_detections(BoxSets { kept: &a, candidates: &a }, BoxSets { kept: &b, candidates: &b }, &DECISIONS);
+        let b = [ScoredBox::new(
+            BevBox {
+                x: 10.0 + 0.1 * 0.3f64.cos(),
+                y: 0.1 * 0.3f64.sin(),
+                yaw: 0.3,
+                w: 1.6,
+                l: 3.9,
+            },
+            0.9,
+        )];
+        let r = compare_detections(
+            BoxSets {
+                kept: &a,
+                candidates: &a,
+            },
+            BoxSets {
+                kept: &b,
+                candidates: &b,
+            },
+            &DECISIONS,
+        );
         assert_eq!(r.matched, 0);
         assert!(!r.ok);
     }
@@ -267,11 +371,38 @@ mod tests {
 
     #[test]
     fn a_box_at_a_full_top_k_cut_may_be_on_one_side_only() {
-        let decisions = Decisions { pre_nms_top_k: 2, ..DECISIONS };
-        let (a, b, c) = (car(10.0, 0.0, 0.9), car(20.0, 5.0, 0.7), car(30.0, 5.0, 0.7 + 1e-6));
-        let r = compare_detections(BoxSets { kept: &[a, b], candidates: &[a, b] }, BoxSets { kept: &[a, c], candidates: &[a, c] }, &decisions);
+        let decisions = Decisions {
+            pre_nms_top_k: 2,
+            ..DECISIONS
+        };
+        let (a, b, c) = (
+            car(10.0, 0.0, 0.9),
+            car(20.0, 5.0, 0.7),
+            car(30.0, 5.0, 0.7 + 1e-6),
+        );
+        let r = compare_detections(
+            BoxSets {
+                kept: &[a, b],
+                candidates: &[a, b],
+            },
+            BoxSets {
+                kept: &[a, c],
+                candidates: &[a, c],
+            },
+            &decisions,
+        );
         assert!(r.ok, "{r:?}");
-        let r = compare_detections(BoxSets { kept: &[a, b], candidates: &[a, b] }, BoxSets { kept: &[a, c], candidates: &[a, c] }, &DECISIONS);
+        let r = compare_detections(
+            BoxSets {
+                kept: &[a, b],
+                candidates: &[a, b],
+            },
+            BoxSets {
+                kept: &[a, c],
+                candidates: &[a, c],
+            },
+            &DECISIONS,
+        );
         assert!(!r.ok, "with room for more candidates, 0.7 is no threshold");
     }
 
@@ -279,7 +410,10 @@ mod tests {
     fn a_tie_between_overlapping_boxes_may_go_either_way() {
         // Two cars 1 m apart along their length (IoU 2.9/4.9 > 0.1) with scores 1e-6
         // apart: one pipeline keeps the first, the other the second.
-        let (first, second) = (car(10.0, 0.0, 0.8), car(10.0 + 0.3f64.cos(), 0.3f64.sin(), 0.8 + 1e-6));
+        let (first, second) = (
+            car(10.0, 0.0, 0.8),
+            car(10.0 + 0.3f64.cos(), 0.3f64.sin(), 0.8 + 1e-6),
+        );
         let r = compare(&[first], &[second]);
         assert!(r.ok, "{r:?}");
         assert_eq!((r.ambiguous_ours, r.ambiguous_reference), (1, 1));
@@ -289,8 +423,14 @@ mod tests {
         // And so is a tie with a box the other side never proposed.
         let only = |b: &ScoredBox| vec![*b];
         let r = compare_detections(
-            BoxSets { kept: &[first], candidates: &only(&first) },
-            BoxSets { kept: &[second], candidates: &only(&second) },
+            BoxSets {
+                kept: &[first],
+                candidates: &only(&first),
+            },
+            BoxSets {
+                kept: &[second],
+                candidates: &only(&second),
+            },
             &DECISIONS,
         );
         assert!(!r.ok);
@@ -301,18 +441,45 @@ mod tests {
         // A, B, C 2.5 m apart along x (neighbours overlap, A and C do not). Ours ranks
         // B first and keeps only B; the reference ranks A a hair above B, keeps A, and
         // so keeps C too, which B suppressed in ours.
-        let at = |x: f64, score: f64| ScoredBox::new(BevBox { x, y: 0.0, yaw: 0.0, w: 1.6, l: 3.9 }, score);
+        let at = |x: f64, score: f64| {
+            ScoredBox::new(
+                BevBox {
+                    x,
+                    y: 0.0,
+                    yaw: 0.0,
+                    w: 1.6,
+                    l: 3.9,
+                },
+                score,
+            )
+        };
         let (b, c) = (at(12.5, 0.8 + 1e-6), at(15.0, 0.6));
         let (a_ours, a_ref) = (at(10.0, 0.8), at(10.0, 0.8 + 2e-6));
         let r = compare_detections(
-            BoxSets { kept: &[b], candidates: &[b, a_ours, c] },
-            BoxSets { kept: &[a_ref, c], candidates: &[a_ref, b, c] },
+            BoxSets {
+                kept: &[b],
+                candidates: &[b, a_ours, c],
+            },
+            BoxSets {
+                kept: &[a_ref, c],
+                candidates: &[a_ref, b, c],
+            },
             &DECISIONS,
         );
         assert!(r.ok, "{r:?}");
         assert_eq!((r.ambiguous_ours, r.ambiguous_reference), (1, 2));
         // C alone in the reference, with no tie to start the cascade, is a real difference.
-        let r = compare_detections(BoxSets { kept: &[b], candidates: &[b, c] }, BoxSets { kept: &[b, c], candidates: &[b, c] }, &DECISIONS);
+        let r = compare_detections(
+            BoxSets {
+                kept: &[b],
+                candidates: &[b, c],
+            },
+            BoxSets {
+                kept: &[b, c],
+                candidates: &[b, c],
+            },
+            &DECISIONS,
+        );
         assert!(!r.ok);
     }
 }

@@ -40,10 +40,18 @@ pub fn compare_map(name: &str, ours: &[f32], reference: &[f32]) -> MapReport {
         ok: false,
     };
     if ours.len() != reference.len() {
-        report.shape_error = Some(format!("{name}: ours has {} elements, the reference {}", ours.len(), reference.len()));
+        report.shape_error = Some(format!(
+            "{name}: ours has {} elements, the reference {}",
+            ours.len(),
+            reference.len()
+        ));
         return report;
     }
-    report.scale = reference.iter().filter(|v| v.is_finite()).map(|v| v.abs()).fold(0.0, f32::max);
+    report.scale = reference
+        .iter()
+        .filter(|v| v.is_finite())
+        .map(|v| v.abs())
+        .fold(0.0, f32::max);
     report.tolerance = ATOL + RTOL * report.scale;
     for (i, (a, b)) in ours.iter().zip(reference).enumerate() {
         if !(a.is_finite() && b.is_finite()) {
@@ -58,7 +66,11 @@ pub fn compare_map(name: &str, ours: &[f32], reference: &[f32]) -> MapReport {
             report.worst_index = i;
         }
     }
-    report.max_rel_diff = if report.scale > 0.0 { report.max_abs_diff / report.scale } else { 0.0 };
+    report.max_rel_diff = if report.scale > 0.0 {
+        report.max_abs_diff / report.scale
+    } else {
+        0.0
+    };
     report.ok = report.non_finite_mismatches == 0 && report.max_abs_diff <= report.tolerance;
     report
 }

@@ -51,11 +51,23 @@ pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> Vox
         if a.to_bits() != b.to_bits() {
             differing += 1;
             if first_differences.len() < LISTED_CELLS {
-                first_differences.push(CellDifference { channel: i / (h * w), row: i / w % h, col: i % w, ours: *a, reference: *b });
+                first_differences.push(CellDifference {
+                    channel: i / (h * w),
+                    row: i / w % h,
+                    col: i % w,
+                    ours: *a,
+                    reference: *b,
+                });
             }
         }
     }
-    VoxelReport { cells, differing, first_differences, shape_error: None, ok: differing == 0 }
+    VoxelReport {
+        cells,
+        differing,
+        first_differences,
+        shape_error: None,
+        ok: differing == 0,
+    }
 }
 
 #[cfg(test)]
@@ -72,7 +84,16 @@ mod tests {
         let r = compare_voxels(&a, &b, shape);
         assert!(!r.ok);
         assert_eq!(r.differing, 1);
-        assert_eq!(r.first_differences, vec![CellDifference { channel: 1, row: 2, col: 3, ours: 0.0, reference: 1.0 }]);
+        assert_eq!(
+            r.first_differences,
+            vec![CellDifference {
+                channel: 1,
+                row: 2,
+                col: 3,
+                ours: 0.0,
+                reference: 1.0
+            }]
+        );
     }
 
     #[test]

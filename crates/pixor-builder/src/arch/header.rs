@@ -10,7 +10,11 @@ use crate::BuildError;
 const CLS_PRIOR_PROBABILITY: f32 = 0.01;
 
 /// Returns (cls probabilities, reg) nodes.
-pub fn build(b: &mut GraphBuilder, spec: &Header, x: NodeId) -> Result<(NodeId, NodeId), BuildError> {
+pub fn build(
+    b: &mut GraphBuilder,
+    spec: &Header,
+    x: NodeId,
+) -> Result<(NodeId, NodeId), BuildError> {
     let (shared, per_head) = spec.variant.conv_counts();
     let mut h = x;
     for i in 1..=shared {
@@ -19,7 +23,14 @@ pub fn build(b: &mut GraphBuilder, spec: &Header, x: NodeId) -> Result<(NodeId, 
     let mut branch = |head: &str| -> Result<NodeId, BuildError> {
         let mut t = h;
         for i in shared + 1..=shared + per_head {
-            t = conv_bn(b, &format!("header.{head}."), i, t, spec.branch_channels, spec.relu)?;
+            t = conv_bn(
+                b,
+                &format!("header.{head}."),
+                i,
+                t,
+                spec.branch_channels,
+                spec.relu,
+            )?;
         }
         Ok(t)
     };
@@ -30,12 +41,27 @@ pub fn build(b: &mut GraphBuilder, spec: &Header, x: NodeId) -> Result<(NodeId, 
         bias.data.fill(prior_logit);
     }
     let cls = b.add("header.sigmoid", Op::Sigmoid, &[logits])?;
-    let reg = b.conv("header.reghead", reg_in, pixor_config::REG_CHANNELS, 3, 1, 1, true)?;
+    let reg = b.conv(
+        "header.reghead",
+        reg_in,
+        pixor_config::REG_CHANNELS,
+        3,
+        1,
+        1,
+        true,
+    )?;
     Ok((cls, reg))
 }
 
 /// 3×3 conv (no bias: BN follows) → BN, then ReLU when the profile asks for it.
-fn conv_bn(b: &mut GraphBuilder, prefix: &str, i: usize, x: NodeId, out: usize, relu: bool) -> Result<NodeId, BuildError> {
+fn conv_bn(
+    b: &mut GraphBuilder,
+    prefix: &str,
+    i: usize,
+    x: NodeId,
+    out: usize,
+    relu: bool,
+) -> Result<NodeId, BuildError> {
     let c = b.conv(&format!("{prefix}conv{i}"), x, out, 3, 1, 1, false)?;
     let n = b.batch_norm(&format!("{prefix}bn{i}"), c)?;
     if relu {

@@ -26,12 +26,18 @@ pub fn build(profile: &Profile, seed: u64) -> Result<Graph, BuildError> {
     b.output(OUTPUT_REG, reg);
 
     let got = b.shape(cls);
-    let expected = [config.input_shape[2] / OUTPUT_STRIDE, config.input_shape[3] / OUTPUT_STRIDE];
+    let expected = [
+        config.input_shape[2] / OUTPUT_STRIDE,
+        config.input_shape[3] / OUTPUT_STRIDE,
+    ];
     if [got[2], got[3]] != expected {
         return Err(BuildError::Shape {
             node: OUTPUT_CLS.into(),
             op: "Sigmoid",
-            detail: format!("output {got:?} is not the input {:?} at stride {OUTPUT_STRIDE}", config.input_shape),
+            detail: format!(
+                "output {got:?} is not the input {:?} at stride {OUTPUT_STRIDE}",
+                config.input_shape
+            ),
         });
     }
     Ok(b.finish())
@@ -39,7 +45,11 @@ pub fn build(profile: &Profile, seed: u64) -> Result<Graph, BuildError> {
 
 /// The FPN-like path of the paper: lateral 1×1 convs, transposed-conv upsampling and
 /// additions, from the deepest feature map down to the stride-4 one.
-fn top_down(b: &mut GraphBuilder, lateral: [usize; 3], [c3, c4, c5]: [usize; 3]) -> Result<usize, BuildError> {
+fn top_down(
+    b: &mut GraphBuilder,
+    lateral: [usize; 3],
+    [c3, c4, c5]: [usize; 3],
+) -> Result<usize, BuildError> {
     let l5 = b.conv("backbone.latlayer1", c5, lateral[0], 1, 1, 0, true)?;
     let l4 = b.conv("backbone.latlayer2", c4, lateral[1], 1, 1, 0, true)?;
     let s4 = b.shape(c4);

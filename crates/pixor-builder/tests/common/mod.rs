@@ -29,7 +29,9 @@ pub fn sparse_input(shape: [usize; 4], seed: u64) -> Tensor {
     let [_, c, h, w] = shape;
     let mut state = seed;
     let mut next = move || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (state >> 40) as f32 / (1u64 << 24) as f32
     };
     let mut data = vec![0f32; c * h * w];
@@ -43,12 +45,20 @@ pub fn sparse_input(shape: [usize; 4], seed: u64) -> Tensor {
             data[(c - 1) * h * w + i] = next();
         }
     }
-    tract_ndarray::Array4::from_shape_vec((1, c, h, w), data).unwrap().into_tensor()
+    tract_ndarray::Array4::from_shape_vec((1, c, h, w), data)
+        .unwrap()
+        .into_tensor()
 }
 
 /// (cls, reg) from tract on `input`, with the model's concrete input shape.
 pub fn run_tract(model: &Path, input: &Tensor) -> (Tensor, Tensor) {
-    let plan = tract_onnx::onnx().model_for_path(model).unwrap().into_optimized().unwrap().into_runnable().unwrap();
+    let plan = tract_onnx::onnx()
+        .model_for_path(model)
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
     let mut out = plan.run(tvec![input.clone().into_tvalue()]).unwrap();
     let reg = out.pop().unwrap().into_tensor();
     let cls = out.pop().unwrap().into_tensor();
@@ -61,10 +71,17 @@ pub fn write_npy(path: &Path, t: &Tensor) {
 
 /// max |a − b| and max |b|.
 pub fn max_diff(a: &Tensor, b: &Tensor) -> (f32, f32) {
-    let (a, b) = (a.to_plain_array_view::<f32>().unwrap(), b.to_plain_array_view::<f32>().unwrap());
+    let (a, b) = (
+        a.to_plain_array_view::<f32>().unwrap(),
+        b.to_plain_array_view::<f32>().unwrap(),
+    );
     let (a, b) = (a.as_slice().unwrap(), b.as_slice().unwrap());
     assert_eq!(a.len(), b.len());
-    let diff = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let diff = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
     (diff, b.iter().map(|v| v.abs()).fold(0f32, f32::max))
 }
 
@@ -75,7 +92,12 @@ pub fn export(net: &Network, dir: &Path, name: &str) -> PathBuf {
 }
 
 /// Runs tools/onnx_check.py: onnx's full checker, then onnxruntime against tract's outputs.
-pub fn check_against_onnxruntime(model: &Path, input: &Tensor, cls: &Tensor, reg: &Tensor) -> Option<serde_json::Value> {
+pub fn check_against_onnxruntime(
+    model: &Path,
+    input: &Tensor,
+    cls: &Tensor,
+    reg: &Tensor,
+) -> Option<serde_json::Value> {
     let python = pixor_testkit::python()?;
     let dir = model.parent().unwrap();
     let stem = model.file_stem().unwrap().to_string_lossy();

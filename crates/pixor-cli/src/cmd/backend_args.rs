@@ -31,7 +31,9 @@ impl OrtArgs {
                  (pip's onnxruntime ships it as site-packages/onnxruntime/capi/libonnxruntime.so.*)"
             );
         }
-        Ok(Backend::Onnxruntime { library: self.ort_lib.clone() })
+        Ok(Backend::Onnxruntime {
+            library: self.ort_lib.clone(),
+        })
     }
 
     pub fn select(&self, name: BackendName) -> anyhow::Result<Backend> {

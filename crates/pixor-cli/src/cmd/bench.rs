@@ -197,7 +197,10 @@ fn to_json(args: &BenchArgs, files: &[PathBuf], runs: &[BackendRun], peak: Optio
         "spread".into(),
         json!("p10/p90 and min/max over runs × frames; the unsuffixed value is the median"),
     );
-    out.insert("model".into(), json!(crate::default_model::display_name(args.model.as_deref())));
+    out.insert(
+        "model".into(),
+        json!(crate::default_model::display_name(args.model.as_deref())),
+    );
     out.insert("threads".into(), json!(args.threads));
     out.insert("runs".into(), json!(args.runs));
     out.insert("warmup".into(), json!(args.warmup));

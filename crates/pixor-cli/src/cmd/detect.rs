@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
+use super::backend_args::{BackendName, OrtArgs};
 use anyhow::{bail, Context};
 use pixor_kitti::{Calib, CarPrior, LidarBox};
-use super::backend_args::{BackendName, OrtArgs};
 use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
 
 mod inputs;
@@ -75,9 +75,11 @@ pub struct DetectArgs {
 }
 
 fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> anyhow::Result<()> {
-    let view = ndarray::ArrayViewD::from_shape(ndarray::IxDyn(shape), data).with_context(|| format!("{}: tensor shape {shape:?}", path.display()))?;
+    let view = ndarray::ArrayViewD::from_shape(ndarray::IxDyn(shape), data)
+        .with_context(|| format!("{}: tensor shape {shape:?}", path.display()))?;
     let mut bytes = Vec::new();
-    ndarray_npy::WriteNpyExt::write_npy(&view, &mut bytes).with_context(|| path.display().to_string())?;
+    ndarray_npy::WriteNpyExt::write_npy(&view, &mut bytes)
+        .with_context(|| path.display().to_string())?;
     Ok(interrupt::write_file(path, &bytes)?)
 }
 
@@ -125,19 +127,38 @@ impl Batch<'_> {
             _ => None,
         };
         let points = pixor_kitti::read_velodyne(input)?;
-        let (result, maps): (FrameResult, NetworkOutput) = self.detector.detect_with_maps(&points).with_context(|| input.display().to_string())?;
+        let (result, maps): (FrameResult, NetworkOutput) = self
+            .detector
+            .detect_with_maps(&points)
+            .with_context(|| input.display().to_string())?;
         self.timings.push(result.timings);
         if let Some(dir) = &self.args.dump {
             let config = self.detector.config();
             let (h, w) = config.output_hw();
-            write_npy(&dir.join(format!("{frame}.bev.npy")), &config.input_shape, &self.detector.last_input().unwrap_or_default())?;
-            write_npy(&dir.join(format!("{frame}.cls.npy")), &[1, 1, h, w], maps.cls())?;
-            write_npy(&dir.join(format!("{frame}.reg.npy")), &[1, 6, h, w], maps.reg())?;
+            write_npy(
+                &dir.join(format!("{frame}.bev.npy")),
+                &config.input_shape,
+                &self.detector.last_input().unwrap_or_default(),
+            )?;
+            write_npy(
+                &dir.join(format!("{frame}.cls.npy")),
+                &[1, 1, h, w],
+                maps.cls(),
+            )?;
+            write_npy(
+                &dir.join(format!("{frame}.reg.npy")),
+                &[1, 6, h, w],
+                maps.reg(),
+            )?;
         }
         let text = match (self.args.format, &calib) {
             (Format::Json, _) => to_json(&result.detections),
             (Format::Kitti, Some(calib)) => {
-                let size = self.image_sizes.get(&frame).copied().unwrap_or(pixor_kitti::DEFAULT_IMAGE_SIZE);
+                let size = self
+                    .image_sizes
+                    .get(&frame)
+                    .copied()
+                    .unwrap_or(pixor_kitti::DEFAULT_IMAGE_SIZE);
                 to_kitti(&result.detections, calib, size)
             }
             (Format::Kitti, None) => bail!("--format kitti needs --calib-dir"),
@@ -155,10 +176,22 @@ fn median(mut v: Vec<Duration>) -> Duration {
 fn print_timings(t: &[pixor_runtime::StageTimings]) {
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     eprintln!("stage          median ms   ({} frames)", t.len());
-    eprintln!("voxelize       {:>9.2}", ms(median(t.iter().map(|s| s.voxelize).collect())));
-    eprintln!("network        {:>9.2}", ms(median(t.iter().map(|s| s.network).collect())));
-    eprintln!("decode+nms     {:>9.2}", ms(median(t.iter().map(|s| s.decode_nms).collect())));
-    eprintln!("total          {:>9.2}", ms(median(t.iter().map(|s| s.total()).collect())));
+    eprintln!(
+        "voxelize       {:>9.2}",
+        ms(median(t.iter().map(|s| s.voxelize).collect()))
+    );
+    eprintln!(
+        "network        {:>9.2}",
+        ms(median(t.iter().map(|s| s.network).collect()))
+    );
+    eprintln!(
+        "decode+nms     {:>9.2}",
+        ms(median(t.iter().map(|s| s.decode_nms).collect()))
+    );
+    eprintln!(
+        "total          {:>9.2}",
+        ms(median(t.iter().map(|s| s.total()).collect()))
+    );
 }
 
 pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
@@ -190,7 +223,12 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
         Some(p) => pixor_kitti::read_image_sizes(p)?,
         None => Default::default(),
     };
-    let mut batch = Batch { args: &args, detector, image_sizes, timings: Vec::new() };
+    let mut batch = Batch {
+        args: &args,
+        detector,
+        image_sizes,
+        timings: Vec::new(),
+    };
     let progress = if files.len() > 1 && std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(files.len() as u64)
     } else {

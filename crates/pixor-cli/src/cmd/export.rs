@@ -34,7 +34,8 @@ pub struct ExportArgs {
 
 pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     let profile = Profile::load(&args.config)?;
-    let mut net = Network::from_profile(&profile, args.seed).with_context(|| format!("{}", args.config.display()))?;
+    let mut net = Network::from_profile(&profile, args.seed)
+        .with_context(|| format!("{}", args.config.display()))?;
     if let Some(w) = &args.weights {
         net.import_weights(w)?;
     }
@@ -42,7 +43,11 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
         net.graph.randomize_batch_norms(seed);
     }
     let unfolded = args.save_weights.as_ref().map(|_| net.graph.clone());
-    let folded = if args.fold_bn { net.fold_batch_norms()? } else { 0 };
+    let folded = if args.fold_bn {
+        net.fold_batch_norms()?
+    } else {
+        0
+    };
     net.write_onnx(&args.out)?;
     if let (Some(path), Some(graph)) = (&args.save_weights, &unfolded) {
         weights::export(graph, path)?;
@@ -55,7 +60,11 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
         s.input.1,
         s.parameters,
         s.macs as f64 / 1e9,
-        if args.fold_bn { format!(", {folded} BatchNorms folded") } else { String::new() }
+        if args.fold_bn {
+            format!(", {folded} BatchNorms folded")
+        } else {
+            String::new()
+        }
     );
     Ok(ExitCode::SUCCESS)
 }

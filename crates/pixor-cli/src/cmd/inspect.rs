@@ -22,7 +22,10 @@ pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
         Some(path) => onnx_read::read(path)?,
         None => {
             let name = Path::new(crate::default_model::NAME);
-            onnx_read::from_model_proto(&onnx_read::decode(crate::default_model::BYTES, name)?, name)?
+            onnx_read::from_model_proto(
+                &onnx_read::decode(crate::default_model::BYTES, name)?,
+                name,
+            )?
         }
     };
     let summary = inspect::summarize(&graph, &config);

@@ -31,8 +31,13 @@ const ALL_CELLS: &str = "0.0";
 
 /// `pixor detect --model <golden> --score-threshold 0 --out <out> <inputs>` with `extra` flags.
 pub fn detect_args(out: &Path, inputs: &[PathBuf], extra: &[&str]) -> Vec<OsString> {
-    let mut args: Vec<OsString> =
-        vec!["detect".into(), "--model".into(), golden_model().into(), "--out".into(), out.into()];
+    let mut args: Vec<OsString> = vec![
+        "detect".into(),
+        "--model".into(),
+        golden_model().into(),
+        "--out".into(),
+        out.into(),
+    ];
     args.extend(["--score-threshold".into(), ALL_CELLS.into()]);
     args.extend(extra.iter().map(OsString::from));
     args.extend(inputs.iter().map(OsString::from));
@@ -40,7 +45,11 @@ pub fn detect_args(out: &Path, inputs: &[PathBuf], extra: &[&str]) -> Vec<OsStri
 }
 
 pub fn pixor<S: AsRef<OsStr>>(args: &[S]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pixor")).args(args).stdin(Stdio::null()).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_pixor"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
 }
 
 /// `n` distinct real frames (full sweeps) copied into `dir`, in name order.
@@ -48,9 +57,17 @@ pub fn copy_frames(dir: &Path, n: usize) -> Vec<PathBuf> {
     std::fs::create_dir_all(dir).unwrap();
     let full: Vec<PathBuf> = pixor_testkit::kitti_velodyne_files()
         .into_iter()
-        .filter(|p| p.parent().and_then(Path::file_name).is_some_and(|d| d == "velodyne"))
+        .filter(|p| {
+            p.parent()
+                .and_then(Path::file_name)
+                .is_some_and(|d| d == "velodyne")
+        })
         .collect();
-    assert!(full.len() >= n, "need {n} full sweeps, found {}", full.len());
+    assert!(
+        full.len() >= n,
+        "need {n} full sweeps, found {}",
+        full.len()
+    );
     full[..n]
         .iter()
         .map(|src| {
@@ -68,11 +85,18 @@ pub fn outputs(dir: &Path) -> BTreeMap<String, serde_json::Value> {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        let frame = name.strip_suffix(".json").filter(|_| !name.starts_with('.'));
-        let frame = frame.unwrap_or_else(|| panic!("{}: not a frame output (temporary or stray file)", path.display()));
+        let frame = name
+            .strip_suffix(".json")
+            .filter(|_| !name.starts_with('.'));
+        let frame = frame.unwrap_or_else(|| {
+            panic!(
+                "{}: not a frame output (temporary or stray file)",
+                path.display()
+            )
+        });
         let text = std::fs::read_to_string(&path).unwrap();
-        let value =
-            serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: not complete JSON: {e}", path.display()));
+        let value = serde_json::from_str(&text)
+            .unwrap_or_else(|e| panic!("{}: not complete JSON: {e}", path.display()));
         found.insert(frame.to_string(), value);
     }
     found
@@ -82,17 +106,33 @@ pub fn outputs(dir: &Path) -> BTreeMap<String, serde_json::Value> {
 /// The same binary, model and bytes give bitwise the same boxes, so equality is exact.
 pub fn clean_outputs(inputs: &[PathBuf], out: &Path) -> BTreeMap<String, serde_json::Value> {
     let o = pixor(&detect_args(out, inputs, &[]));
-    assert!(o.status.success(), "clean run failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "clean run failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let found = outputs(out);
     assert_eq!(found.len(), inputs.len());
-    let boxes: usize = found.values().map(|v| v.as_array().map_or(0, Vec::len)).sum();
-    assert!(boxes > 0, "the clean run found no boxes at all: the comparisons would prove little");
+    let boxes: usize = found
+        .values()
+        .map(|v| v.as_array().map_or(0, Vec::len))
+        .sum();
+    assert!(
+        boxes > 0,
+        "the clean run found no boxes at all: the comparisons would prove little"
+    );
     found
 }
 
 /// Only the entries of `all` named in `frames`.
-pub fn subset(all: &BTreeMap<String, serde_json::Value>, frames: &[&str]) -> BTreeMap<String, serde_json::Value> {
-    frames.iter().map(|f| (f.to_string(), all[*f].clone())).collect()
+pub fn subset(
+    all: &BTreeMap<String, serde_json::Value>,
+    frames: &[&str],
+) -> BTreeMap<String, serde_json::Value> {
+    frames
+        .iter()
+        .map(|f| (f.to_string(), all[*f].clone()))
+        .collect()
 }
 
 /// A running `pixor` whose stderr lines arrive as they are printed; killed if dropped early.
@@ -120,12 +160,19 @@ impl Running {
                 }
             }
         });
-        Running { child, lines, seen: Vec::new() }
+        Running {
+            child,
+            lines,
+            seen: Vec::new(),
+        }
     }
 
     pub fn signal(&self, signal: libc::c_int) {
         // SAFETY: kill has no memory effects; the child is ours and not yet reaped.
-        assert_eq!(unsafe { libc::kill(self.child.id() as libc::pid_t, signal) }, 0);
+        assert_eq!(
+            unsafe { libc::kill(self.child.id() as libc::pid_t, signal) },
+            0
+        );
     }
 
     /// Waits for a stderr line containing `needle`.
@@ -133,7 +180,10 @@ impl Running {
         while !self.seen.iter().any(|l| l.contains(needle)) {
             match self.lines.recv_timeout(HANG_GUARD) {
                 Ok(line) => self.seen.push(line),
-                Err(_) => panic!("no line with {needle:?}; stderr so far:\n{}", self.seen.join("\n")),
+                Err(_) => panic!(
+                    "no line with {needle:?}; stderr so far:\n{}",
+                    self.seen.join("\n")
+                ),
             }
         }
     }
@@ -147,7 +197,10 @@ impl Running {
                 break status;
             }
             if started.elapsed() > HANG_GUARD {
-                panic!("pixor still running after {HANG_GUARD:?}; stderr so far:\n{}", self.seen.join("\n"));
+                panic!(
+                    "pixor still running after {HANG_GUARD:?}; stderr so far:\n{}",
+                    self.seen.join("\n")
+                );
             }
             std::thread::sleep(Duration::from_millis(5));
         };
@@ -179,8 +232,15 @@ impl Pause {
     pub fn new(path: &Path) -> Self {
         let c_path = std::ffi::CString::new(path.as_os_str().as_bytes()).unwrap();
         // SAFETY: a valid NUL-terminated path.
-        assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o644) }, 0, "mkfifo {}", path.display());
-        Pause { path: path.to_path_buf() }
+        assert_eq!(
+            unsafe { libc::mkfifo(c_path.as_ptr(), 0o644) },
+            0,
+            "mkfifo {}",
+            path.display()
+        );
+        Pause {
+            path: path.to_path_buf(),
+        }
     }
 
     /// Returns once `pixor` has opened the FIFO: every frame before it is finished.
@@ -188,7 +248,11 @@ impl Pause {
         let started = Instant::now();
         loop {
             // Non-blocking, so that a child that never gets here fails the test instead of hanging it.
-            match std::fs::OpenOptions::new().write(true).custom_flags(libc::O_NONBLOCK).open(&self.path) {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(libc::O_NONBLOCK)
+                .open(&self.path)
+            {
                 Ok(file) => {
                     set_blocking(&file);
                     return Held { file };
@@ -197,7 +261,11 @@ impl Pause {
                 Err(e) => panic!("{}: {e}", self.path.display()),
             }
             if running.exited() || started.elapsed() > HANG_GUARD {
-                panic!("pixor never opened {}; stderr:\n{}", self.path.display(), running.seen.join("\n"));
+                panic!(
+                    "pixor never opened {}; stderr:\n{}",
+                    self.path.display(),
+                    running.seen.join("\n")
+                );
             }
             std::thread::sleep(Duration::from_millis(2));
         }

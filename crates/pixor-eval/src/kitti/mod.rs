@@ -110,7 +110,10 @@ struct KittiFrame<'a> {
 /// ([`crate::overlaps::MAX_PAIRS`]).
 pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiResult, EvalError> {
     let mut budget = PairBudget::new();
-    let prepared: Vec<KittiFrame> = frames.iter().map(|f| prepare(f, options, &mut budget)).collect::<Result<_, _>>()?;
+    let prepared: Vec<KittiFrame> = frames
+        .iter()
+        .map(|f| prepare(f, options, &mut budget))
+        .collect::<Result<_, _>>()?;
     let mut result = KittiResult {
         r11: [None; 3],
         r40: [None; 3],
@@ -131,7 +134,11 @@ pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiR
 /// The camera-frame objects of a frame. A JSON detection gets the label
 /// `pixor detect --format kitti` would write for it (its 3D box projected); one that
 /// misses the image is left out, as it would be from such a file.
-fn prepare<'a>(frame: &'a Frame, options: &KittiOptions, budget: &mut PairBudget) -> Result<KittiFrame<'a>, EvalError> {
+fn prepare<'a>(
+    frame: &'a Frame,
+    options: &KittiOptions,
+    budget: &mut PairBudget,
+) -> Result<KittiFrame<'a>, EvalError> {
     let gt: Vec<Object> = frame.ground_truth.iter().map(Object::from_label).collect();
     let mut det = Vec::new();
     let mut scores = Vec::new();
@@ -153,7 +160,15 @@ fn prepare<'a>(frame: &'a Frame, options: &KittiOptions, budget: &mut PairBudget
         MIN_OVERLAP,
         budget,
     )
-    .map_err(|e| e.in_frame("KITTI metric", &frame.name, det.len(), gt.len(), MIN_OVERLAP))?;
+    .map_err(|e| {
+        e.in_frame(
+            "KITTI metric",
+            &frame.name,
+            det.len(),
+            gt.len(),
+            MIN_OVERLAP,
+        )
+    })?;
     let in_dontcare = if options.dontcare_image_overlap {
         let regions = gt
             .iter()

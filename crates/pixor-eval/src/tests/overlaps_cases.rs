@@ -103,7 +103,10 @@ fn rows_and_columns_may_be_empty() {
     let none = Overlaps::above(&[], &[b], 0.5, &mut PairBudget::new()).unwrap();
     let no_columns = Overlaps::above(&[b, b], &[], 0.5, &mut PairBudget::new()).unwrap();
     assert!(no_columns.row(0).is_empty() && no_columns.row(1).is_empty());
-    assert_eq!(none, Overlaps::above(&[], &[], 0.5, &mut PairBudget::new()).unwrap());
+    assert_eq!(
+        none,
+        Overlaps::above(&[], &[], 0.5, &mut PairBudget::new()).unwrap()
+    );
 }
 
 #[test]
@@ -134,11 +137,34 @@ fn pairs_past_the_budget_are_an_error_naming_the_frame() {
     // 3 × 4 identical boxes: 12 pairs at IoU 1.
     let (rows, columns) = (vec![car; 3], vec![car; 4]);
     let mut budget = PairBudget::with_limit(20);
-    assert_eq!(Overlaps::above(&rows, &columns, 0.5, &mut budget).unwrap().row(0).len(), 4);
+    assert_eq!(
+        Overlaps::above(&rows, &columns, 0.5, &mut budget)
+            .unwrap()
+            .row(0)
+            .len(),
+        4
+    );
     // 8 left: the next 12 do not fit, whichever side holds the tree.
-    assert_eq!(Overlaps::above(&rows, &columns, 0.5, &mut budget), Err(TooManyPairs));
-    assert_eq!(Overlaps::above(&columns, &rows, 0.5, &mut budget), Err(TooManyPairs));
-    assert_eq!(Overlaps::above(&rows[..2], &columns, 0.5, &mut budget).unwrap().row(1).len(), 4);
-    let message = TooManyPairs.in_frame("paper metric", "000042", 3, 4, 0.5).to_string();
-    assert!(message.starts_with("frame 000042: paper metric: more than") && !message.contains('\n'), "{message}");
+    assert_eq!(
+        Overlaps::above(&rows, &columns, 0.5, &mut budget),
+        Err(TooManyPairs)
+    );
+    assert_eq!(
+        Overlaps::above(&columns, &rows, 0.5, &mut budget),
+        Err(TooManyPairs)
+    );
+    assert_eq!(
+        Overlaps::above(&rows[..2], &columns, 0.5, &mut budget)
+            .unwrap()
+            .row(1)
+            .len(),
+        4
+    );
+    let message = TooManyPairs
+        .in_frame("paper metric", "000042", 3, 4, 0.5)
+        .to_string();
+    assert!(
+        message.starts_with("frame 000042: paper metric: more than") && !message.contains('\n'),
+        "{message}"
+    );
 }

@@ -11,12 +11,27 @@ use super::{lanes_within, Grids, LANES};
 /// of its rows, and `out` holds `in_channels` stretches of `stretch >= count` floats.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-pub(super) unsafe fn even_pixels(x: &[f32], grids: Grids, row: usize, first: usize, count: usize, out: &mut [f32], stretch: usize) {
+pub(super) unsafe fn even_pixels(
+    x: &[f32],
+    grids: Grids,
+    row: usize,
+    first: usize,
+    count: usize,
+    out: &mut [f32],
+    stretch: usize,
+) {
     use std::arch::x86_64::*;
     let in_plane = grids.in_rows * grids.in_columns;
     let channels = x.len() / in_plane;
-    assert!(row < grids.in_rows && count <= stretch && out.len() >= channels * stretch, "subsample: row {row} of {grids:?}, {count} pixels into stretches of {stretch}");
-    assert!(count == 0 || first + 2 * (count - 1) < grids.in_columns, "subsample: pixels {first}.. two apart past a row of {}", grids.in_columns);
+    assert!(
+        row < grids.in_rows && count <= stretch && out.len() >= channels * stretch,
+        "subsample: row {row} of {grids:?}, {count} pixels into stretches of {stretch}"
+    );
+    assert!(
+        count == 0 || first + 2 * (count - 1) < grids.in_columns,
+        "subsample: pixels {first}.. two apart past a row of {}",
+        grids.in_columns
+    );
     let evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
     let lanes = |n: isize| lanes_within(0, n);
     let row_end = grids.in_columns as isize;
@@ -27,7 +42,10 @@ pub(super) unsafe fn even_pixels(x: &[f32], grids: Grids, row: usize, first: usi
             let at = (first + 2 * j) as isize;
             // Masked-off lanes are never read: the addresses past the row's end are not touched.
             let lo = _mm512_maskz_loadu_ps(lanes(row_end - at), src.wrapping_offset(at));
-            let hi = _mm512_maskz_loadu_ps(lanes(row_end - at - LANES as isize), src.wrapping_offset(at + LANES as isize));
+            let hi = _mm512_maskz_loadu_ps(
+                lanes(row_end - at - LANES as isize),
+                src.wrapping_offset(at + LANES as isize),
+            );
             let picked = _mm512_permutex2var_ps(lo, evens, hi);
             _mm512_mask_storeu_ps(dst.add(j), lanes((count - j) as isize), picked);
         }
@@ -35,6 +53,14 @@ pub(super) unsafe fn even_pixels(x: &[f32], grids: Grids, row: usize, first: usi
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-pub(super) unsafe fn even_pixels(_: &[f32], _: Grids, _: usize, _: usize, _: usize, _: &mut [f32], _: usize) {
+pub(super) unsafe fn even_pixels(
+    _: &[f32],
+    _: Grids,
+    _: usize,
+    _: usize,
+    _: usize,
+    _: &mut [f32],
+    _: usize,
+) {
     unreachable!("cpu_has_avx512() is false off x86_64")
 }

@@ -24,7 +24,9 @@ impl Path {
     pub fn for_layers(layers: &[StemLayer]) -> Path {
         #[cfg(target_arch = "x86_64")]
         {
-            let widths_suit = layers.iter().all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
+            let widths_suit = layers
+                .iter()
+                .all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
             if widths_suit && crate::direct_conv::available() {
                 return Path::Avx512;
             }
@@ -37,7 +39,13 @@ impl Path {
 impl StemLayer {
     /// `Σ_c W[tap][c][..] × input[c]` added to `acc` (`out_channels` long).
     #[inline]
-    pub fn accumulate(&self, path: Path, tap: usize, input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+    pub fn accumulate(
+        &self,
+        path: Path,
+        tap: usize,
+        input: impl Iterator<Item = (usize, f32)>,
+        acc: &mut [f32],
+    ) {
         let width = self.in_channels * self.out_channels;
         let block = &self.weights[tap * width..(tap + 1) * width];
         match path {
@@ -47,7 +55,10 @@ impl StemLayer {
                 // Checked here, not trusted to whoever built the Path (std caches it:
                 // one load a call). Widths other than 16, 32, 48 and 64 are refused by
                 // the kernel's length assert, not unsafe.
-                assert!(std::arch::is_x86_feature_detected!("avx512f"), "the stem's AVX-512 path on a CPU without it");
+                assert!(
+                    std::arch::is_x86_feature_detected!("avx512f"),
+                    "the stem's AVX-512 path on a CPU without it"
+                );
                 // SAFETY: AVX-512F is present (asserted just above).
                 unsafe {
                     match self.out_channels {
@@ -62,7 +73,12 @@ impl StemLayer {
     }
 }
 
-fn accumulate_portable(block: &[f32], out_channels: usize, input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+fn accumulate_portable(
+    block: &[f32],
+    out_channels: usize,
+    input: impl Iterator<Item = (usize, f32)>,
+    acc: &mut [f32],
+) {
     for (c, v) in input {
         let w = &block[c * out_channels..(c + 1) * out_channels];
         for (a, &w) in acc.iter_mut().zip(w) {
@@ -77,10 +93,19 @@ fn accumulate_portable(block: &[f32], out_channels: usize, input: impl Iterator<
 /// layer's 288 a cell took 1,150 cycles that way).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Iterator<Item = (usize, f32)>, acc: &mut [f32]) {
+unsafe fn accumulate_avx512<const VECTORS: usize>(
+    block: &[f32],
+    input: impl Iterator<Item = (usize, f32)>,
+    acc: &mut [f32],
+) {
     use std::arch::x86_64::*;
     let width = 16 * VECTORS;
-    assert_eq!(acc.len(), width, "stem accumulate: {} outputs for {VECTORS} vectors", acc.len());
+    assert_eq!(
+        acc.len(),
+        width,
+        "stem accumulate: {} outputs for {VECTORS} vectors",
+        acc.len()
+    );
     let mut sums = [[_mm512_setzero_ps(); VECTORS]; 4];
     for (v, sum) in sums[0].iter_mut().enumerate() {
         // SAFETY: acc holds 16 * VECTORS floats (asserted above).
@@ -92,7 +117,9 @@ unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Ite
         for (v, sum) in sums.iter_mut().enumerate() {
             // SAFETY: row is 16 * VECTORS floats (a checked slice); AVX-512F is enabled
             // for this function.
-            *sum = unsafe { _mm512_fmadd_ps(broadcast, _mm512_loadu_ps(row.as_ptr().add(16 * v)), *sum) };
+            *sum = unsafe {
+                _mm512_fmadd_ps(broadcast, _mm512_loadu_ps(row.as_ptr().add(16 * v)), *sum)
+            };
         }
     };
     let mut input = input;
@@ -100,7 +127,9 @@ unsafe fn accumulate_avx512<const VECTORS: usize>(block: &[f32], input: impl Ite
     // each set in its registers.
     'inputs: loop {
         for set in &mut sums {
-            let Some(item) = input.next() else { break 'inputs };
+            let Some(item) = input.next() else {
+                break 'inputs;
+            };
             add(set, item);
         }
     }
@@ -117,8 +146,16 @@ mod tests {
     use super::*;
 
     fn layer(in_channels: usize, out_channels: usize) -> StemLayer {
-        let weights = (0..9 * in_channels * out_channels).map(|i| ((i * 7919 % 1013) as f32 / 1013.0) - 0.5).collect();
-        StemLayer { in_channels, out_channels, weights, bias: vec![0.0; out_channels], output: String::new() }
+        let weights = (0..9 * in_channels * out_channels)
+            .map(|i| ((i * 7919 % 1013) as f32 / 1013.0) - 0.5)
+            .collect();
+        StemLayer {
+            in_channels,
+            out_channels,
+            weights,
+            bias: vec![0.0; out_channels],
+            output: String::new(),
+        }
     }
 
     /// Both paths against the sum in f64: they differ from it only by rounding (fused
@@ -134,16 +171,38 @@ mod tests {
                 // Lengths that leave each of the four sets of sums last, and none.
                 let inputs: Vec<Vec<(usize, f32)>> = [0usize, 1, 4, 11, 38]
                     .iter()
-                    .map(|&n| (0..n).map(|i| ((i * 5) % 38, ((i * 37 % 19) as f32 - 9.0) / 7.0)).collect())
+                    .map(|&n| {
+                        (0..n)
+                            .map(|i| ((i * 5) % 38, ((i * 37 % 19) as f32 - 9.0) / 7.0))
+                            .collect()
+                    })
                     .collect();
-                for (tap, input) in [0, 4, 8].into_iter().flat_map(|tap| inputs.iter().map(move |input| (tap, input))) {
+                for (tap, input) in [0, 4, 8]
+                    .into_iter()
+                    .flat_map(|tap| inputs.iter().map(move |input| (tap, input)))
+                {
                     let start: Vec<f32> = (0..out).map(|o| o as f32 * 0.01).collect();
                     let (mut portable, mut vector) = (start.clone(), start.clone());
                     l.accumulate(Path::Portable, tap, input.iter().copied(), &mut portable);
                     l.accumulate(Path::Avx512, tap, input.iter().copied(), &mut vector);
                     for o in 0..out {
-                        let exact: f64 = start[o] as f64 + input.iter().map(|&(c, v)| v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).sum::<f64>();
-                        let bound = (input.len() as f64 + 2.0) * f32::EPSILON as f64 * (start[o].abs() as f64 + input.iter().map(|&(c, v)| (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64).abs()).sum::<f64>());
+                        let exact: f64 = start[o] as f64
+                            + input
+                                .iter()
+                                .map(|&(c, v)| {
+                                    v as f64 * l.weights[tap * 38 * out + c * out + o] as f64
+                                })
+                                .sum::<f64>();
+                        let bound = (input.len() as f64 + 2.0)
+                            * f32::EPSILON as f64
+                            * (start[o].abs() as f64
+                                + input
+                                    .iter()
+                                    .map(|&(c, v)| {
+                                        (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64)
+                                            .abs()
+                                    })
+                                    .sum::<f64>());
                         let n = input.len();
                         assert!((vector[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: vector {} exact {exact}", vector[o]);
                         assert!((portable[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: portable {} exact {exact}", portable[o]);
@@ -156,10 +215,16 @@ mod tests {
     #[test]
     fn the_vector_path_is_chosen_where_it_runs_and_the_widths_suit_it() {
         assert_eq!(Path::for_layers(&[layer(38, 24)]), Path::Portable);
-        assert_eq!(Path::for_layers(&[layer(38, 32), layer(32, 80)]), Path::Portable);
+        assert_eq!(
+            Path::for_layers(&[layer(38, 32), layer(32, 80)]),
+            Path::Portable
+        );
         #[cfg(target_arch = "x86_64")]
         if crate::direct_conv::available() {
-            assert_eq!(Path::for_layers(&[layer(38, 32), layer(32, 32)]), Path::Avx512);
+            assert_eq!(
+                Path::for_layers(&[layer(38, 32), layer(32, 32)]),
+                Path::Avx512
+            );
         }
     }
 }

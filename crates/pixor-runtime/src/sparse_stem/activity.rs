@@ -18,7 +18,14 @@ pub(super) struct Activity {
 impl Activity {
     /// An activity map for the grid; its buffers come with [`Self::allocate`].
     pub fn new(rows: usize, columns: usize, layers: usize) -> Self {
-        Activity { rows, columns, distance: Vec::new(), touched: Vec::new(), border: Vec::new(), active: vec![Vec::new(); layers] }
+        Activity {
+            rows,
+            columns,
+            distance: Vec::new(),
+            touched: Vec::new(),
+            border: Vec::new(),
+            active: vec![Vec::new(); layers],
+        }
     }
 
     /// The per-cell distance map (1 B a cell) and the border's cells, in memory order.
@@ -26,8 +33,13 @@ impl Activity {
         let (rows, columns) = (self.rows, self.columns);
         self.distance.try_reserve_exact(rows * columns)?;
         self.distance.resize(rows * columns, FAR);
-        let top_and_bottom = (0..columns).chain(if rows > 1 { (rows - 1) * columns..rows * columns } else { 0..0 });
-        let sides = (1..rows.saturating_sub(1)).flat_map(|y| [y * columns, y * columns + columns - 1]);
+        let top_and_bottom = (0..columns).chain(if rows > 1 {
+            (rows - 1) * columns..rows * columns
+        } else {
+            0..0
+        });
+        let sides =
+            (1..rows.saturating_sub(1)).flat_map(|y| [y * columns, y * columns + columns - 1]);
         self.border = top_and_bottom.chain(sides).map(|i| i as u32).collect();
         self.border.sort_unstable();
         self.border.dedup();
@@ -42,7 +54,10 @@ impl Activity {
         let reach = self.active.len() as isize;
         let (rows, columns) = (self.rows as isize, self.columns as isize);
         for &cell in occupied {
-            let (y, x) = ((cell as usize / self.columns) as isize, (cell as usize % self.columns) as isize);
+            let (y, x) = (
+                (cell as usize / self.columns) as isize,
+                (cell as usize % self.columns) as isize,
+            );
             for dy in -reach..=reach {
                 for dx in -reach..=reach {
                     let (ny, nx) = (y + dy, x + dx);
@@ -62,9 +77,19 @@ impl Activity {
         for (k, active) in self.active.iter_mut().enumerate() {
             let layer = k as u8 + 1;
             active.clear();
-            active.extend(self.touched.iter().copied().filter(|&c| self.distance[c as usize] <= layer));
+            active.extend(
+                self.touched
+                    .iter()
+                    .copied()
+                    .filter(|&c| self.distance[c as usize] <= layer),
+            );
             if layer >= 2 {
-                active.extend(self.border.iter().copied().filter(|&c| self.distance[c as usize] > layer));
+                active.extend(
+                    self.border
+                        .iter()
+                        .copied()
+                        .filter(|&c| self.distance[c as usize] > layer),
+                );
             }
         }
         for &c in &self.touched {

@@ -55,7 +55,9 @@ pub struct SparseStem {
 /// writes: a range's cells are one slice of each plane (and of the hidden layer).
 fn cell_ranges(cells: usize) -> Vec<std::ops::Range<usize>> {
     let pieces = (rayon::current_num_threads() * 4).clamp(1, cells.max(1));
-    (0..pieces).map(|p| p * cells / pieces..(p + 1) * cells / pieces).collect()
+    (0..pieces)
+        .map(|p| p * cells / pieces..(p + 1) * cells / pieces)
+        .collect()
 }
 
 /// One range of cells' share of a layer's writes.
@@ -79,7 +81,10 @@ impl RangeCells<'_> {
             write(cell as usize - self.range.start, self.background);
         }
         for (i, &cell) in self.active.iter().enumerate().filter(|&(_, &c)| inside(c)) {
-            write(cell as usize - self.range.start, &self.scratch[i * self.width..(i + 1) * self.width]);
+            write(
+                cell as usize - self.range.start,
+                &self.scratch[i * self.width..(i + 1) * self.width],
+            );
         }
     }
 }
@@ -101,7 +106,12 @@ impl SparseStem {
             let mut acc = layer.bias.clone();
             if let Some(input) = background.last() {
                 for tap in 0..9 {
-                    layer.accumulate(Path::Portable, tap, input.iter().copied().enumerate(), &mut acc);
+                    layer.accumulate(
+                        Path::Portable,
+                        tap,
+                        input.iter().copied().enumerate(),
+                        &mut acc,
+                    );
                 }
             }
             relu_in_place(&mut acc);
@@ -129,7 +139,11 @@ impl SparseStem {
     /// beyond memory is an error, not an abort.
     pub fn allocate(&mut self) -> Result<(), std::collections::TryReserveError> {
         let cells = self.rows * self.columns;
-        let hidden_len = if self.layers.len() == 2 { self.background[0].len().saturating_mul(cells) } else { 0 };
+        let hidden_len = if self.layers.len() == 2 {
+            self.background[0].len().saturating_mul(cells)
+        } else {
+            0
+        };
         self.hidden.try_reserve_exact(hidden_len)?;
         self.slots.try_reserve_exact(cells)?;
         self.activity.allocate()?;
@@ -147,7 +161,12 @@ impl SparseStem {
 
     /// The shape of that tensor.
     pub fn output_shape(&self) -> [usize; 4] {
-        [1, self.layers[self.layers.len() - 1].out_channels, self.rows, self.columns]
+        [
+            1,
+            self.layers[self.layers.len() - 1].out_channels,
+            self.rows,
+            self.columns,
+        ]
     }
 
     /// How many graph layers this replaces.
@@ -162,7 +181,13 @@ impl SparseStem {
         let last = self.layers.len() - 1;
         // The writes below split `out` into planes and ranges: a wrong length would
         // leave cells unwritten rather than fail.
-        assert_eq!(out.len(), self.layers[last].out_channels * plane, "sparse stem: output of {} floats for {:?}", out.len(), self.output_shape());
+        assert_eq!(
+            out.len(),
+            self.layers[last].out_channels * plane,
+            "sparse stem: output of {} floats for {:?}",
+            out.len(),
+            self.output_shape()
+        );
         self.gather(columns);
         let occupied: Vec<u32> = self.occupied.iter().map(|o| o.0).collect();
         self.activity.compute(&occupied);
@@ -170,7 +195,8 @@ impl SparseStem {
         for k in 0..=last {
             self.compute_layer(k);
             let (active, width) = (&self.activity.active[k], self.layers[k].out_channels);
-            let (background, previous, scratch) = (&self.background[k], &self.previous[k], &self.scratch);
+            let (background, previous, scratch) =
+                (&self.background[k], &self.previous[k], &self.scratch);
             // Range by range of cells, in parallel: the cells the last frame computed back
             // to the background, then this frame's. (One thread over them took 4-12 ms a
             // frame; a task per plane read every line of `scratch` once per plane.)
@@ -182,12 +208,25 @@ impl SparseStem {
                     pieces.push(piece);
                     rest = tail;
                 }
-                pieces.into_par_iter().zip(&ranges).for_each(|(piece, range)| {
-                    let cells = RangeCells { range, previous, active, background, scratch, width };
-                    cells.write(|at, values| piece[at * width..(at + 1) * width].copy_from_slice(values));
-                });
+                pieces
+                    .into_par_iter()
+                    .zip(&ranges)
+                    .for_each(|(piece, range)| {
+                        let cells = RangeCells {
+                            range,
+                            previous,
+                            active,
+                            background,
+                            scratch,
+                            width,
+                        };
+                        cells.write(|at, values| {
+                            piece[at * width..(at + 1) * width].copy_from_slice(values)
+                        });
+                    });
             } else {
-                let mut pieces: Vec<Vec<&mut [f32]>> = ranges.iter().map(|_| Vec::with_capacity(width)).collect();
+                let mut pieces: Vec<Vec<&mut [f32]>> =
+                    ranges.iter().map(|_| Vec::with_capacity(width)).collect();
                 for plane_values in out.chunks_mut(plane) {
                     let mut rest = plane_values;
                     for (piece, range) in pieces.iter_mut().zip(&ranges) {
@@ -196,21 +235,31 @@ impl SparseStem {
                         rest = tail;
                     }
                 }
-                pieces.into_par_iter().zip(&ranges).for_each(|(mut planes, range)| {
-                    // A fresh buffer is all background already once filled: nothing to put back.
-                    let previous: &[u32] = if fresh { &[] } else { previous };
-                    if fresh {
-                        for (plane_values, &b) in planes.iter_mut().zip(background) {
-                            plane_values.fill(b);
+                pieces
+                    .into_par_iter()
+                    .zip(&ranges)
+                    .for_each(|(mut planes, range)| {
+                        // A fresh buffer is all background already once filled: nothing to put back.
+                        let previous: &[u32] = if fresh { &[] } else { previous };
+                        if fresh {
+                            for (plane_values, &b) in planes.iter_mut().zip(background) {
+                                plane_values.fill(b);
+                            }
                         }
-                    }
-                    let cells = RangeCells { range, previous, active, background, scratch, width };
-                    cells.write(|at, values| {
-                        for (plane_values, &v) in planes.iter_mut().zip(values) {
-                            plane_values[at] = v;
-                        }
+                        let cells = RangeCells {
+                            range,
+                            previous,
+                            active,
+                            background,
+                            scratch,
+                            width,
+                        };
+                        cells.write(|at, values| {
+                            for (plane_values, &v) in planes.iter_mut().zip(values) {
+                                plane_values[at] = v;
+                            }
+                        });
                     });
-                });
             }
         }
         for (previous, active) in self.previous.iter_mut().zip(&self.activity.active) {
@@ -229,12 +278,14 @@ impl SparseStem {
         let reflectance = columns.reflectance_channel() as u32;
         for column in columns.iter() {
             let start = self.values.len() as u32;
-            self.values.extend(column.flag_channels().map(|c| (c as u32, 1.0)));
+            self.values
+                .extend(column.flag_channels().map(|c| (c as u32, 1.0)));
             let mean = column.mean_reflectance();
             if mean != 0.0 {
                 self.values.push((reflectance, mean));
             }
-            self.occupied.push((column.cell(), start, self.values.len() as u32));
+            self.occupied
+                .push((column.cell(), start, self.values.len() as u32));
             self.slots[column.cell() as usize] = self.occupied.len() as u32;
         }
     }
@@ -247,36 +298,54 @@ impl SparseStem {
         self.scratch.clear();
         self.scratch.resize(active.len() * width, 0.0);
         let (rows, columns) = (self.rows as isize, self.columns as isize);
-        let (slots, occupied, values, hidden, path) = (&self.slots, &self.occupied, &self.values, &self.hidden, self.path);
-        let hidden_width = if k > 0 { self.layers[k - 1].out_channels } else { 0 };
-        self.scratch.par_chunks_mut(width).zip(active.par_iter()).for_each(|(acc, &cell)| {
-            acc.copy_from_slice(&layer.bias);
-            let (y, x) = ((cell as usize / self.columns) as isize, (cell as usize % self.columns) as isize);
-            for ky in 0..3isize {
-                let ny = y + ky - 1;
-                if !(0..rows).contains(&ny) {
-                    continue;
-                }
-                for kx in 0..3isize {
-                    let nx = x + kx - 1;
-                    if !(0..columns).contains(&nx) {
+        let (slots, occupied, values, hidden, path) = (
+            &self.slots,
+            &self.occupied,
+            &self.values,
+            &self.hidden,
+            self.path,
+        );
+        let hidden_width = if k > 0 {
+            self.layers[k - 1].out_channels
+        } else {
+            0
+        };
+        self.scratch
+            .par_chunks_mut(width)
+            .zip(active.par_iter())
+            .for_each(|(acc, &cell)| {
+                acc.copy_from_slice(&layer.bias);
+                let (y, x) = (
+                    (cell as usize / self.columns) as isize,
+                    (cell as usize % self.columns) as isize,
+                );
+                for ky in 0..3isize {
+                    let ny = y + ky - 1;
+                    if !(0..rows).contains(&ny) {
                         continue;
                     }
-                    let (n, tap) = ((ny * columns + nx) as usize, (ky * 3 + kx) as usize);
-                    if k == 0 {
-                        let slot = slots[n];
-                        if slot != 0 {
-                            let (_, start, end) = occupied[slot as usize - 1];
-                            let column = values[start as usize..end as usize].iter().map(|&(c, v)| (c as usize, v));
-                            layer.accumulate(path, tap, column, acc);
+                    for kx in 0..3isize {
+                        let nx = x + kx - 1;
+                        if !(0..columns).contains(&nx) {
+                            continue;
                         }
-                    } else {
-                        let input = &hidden[n * hidden_width..(n + 1) * hidden_width];
-                        layer.accumulate(path, tap, input.iter().copied().enumerate(), acc);
+                        let (n, tap) = ((ny * columns + nx) as usize, (ky * 3 + kx) as usize);
+                        if k == 0 {
+                            let slot = slots[n];
+                            if slot != 0 {
+                                let (_, start, end) = occupied[slot as usize - 1];
+                                let column = values[start as usize..end as usize]
+                                    .iter()
+                                    .map(|&(c, v)| (c as usize, v));
+                                layer.accumulate(path, tap, column, acc);
+                            }
+                        } else {
+                            let input = &hidden[n * hidden_width..(n + 1) * hidden_width];
+                            layer.accumulate(path, tap, input.iter().copied().enumerate(), acc);
+                        }
                     }
                 }
-            }
-            relu_in_place(acc);
-        });
+                relu_in_place(acc);
+            });
     }
 }

@@ -20,10 +20,18 @@ pub(super) struct StemLayer {
 /// The unit reading `input` (with `in_channels` channels), if it is one.
 fn unit(graph: &pb::GraphProto, input: &str, in_channels: usize) -> Option<StemLayer> {
     let conv = sole_consumer(graph, input)?;
-    if !is_plain_conv(conv, [3, 3], [1, 1, 1, 1], 1) || conv.input.first().map(String::as_str) != Some(input) {
+    if !is_plain_conv(conv, [3, 3], [1, 1, 1, 1], 1)
+        || conv.input.first().map(String::as_str) != Some(input)
+    {
         return None;
     }
-    let FoldedConv { out_channels, kernel, bias, next, .. } = conv_folded(graph, conv)?;
+    let FoldedConv {
+        out_channels,
+        kernel,
+        bias,
+        next,
+        ..
+    } = conv_folded(graph, conv)?;
     let next = next?;
     if kernel.len() != out_channels * in_channels * 9 || next.op_type != "Relu" {
         return None;
@@ -32,11 +40,18 @@ fn unit(graph: &pb::GraphProto, input: &str, in_channels: usize) -> Option<StemL
     for o in 0..out_channels {
         for c in 0..in_channels {
             for tap in 0..9 {
-                weights[(tap * in_channels + c) * out_channels + o] = kernel[(o * in_channels + c) * 9 + tap];
+                weights[(tap * in_channels + c) * out_channels + o] =
+                    kernel[(o * in_channels + c) * 9 + tap];
             }
         }
     }
-    Some(StemLayer { in_channels, out_channels, weights, bias, output: next.output.first()?.clone() })
+    Some(StemLayer {
+        in_channels,
+        out_channels,
+        weights,
+        bias,
+        output: next.output.first()?.clone(),
+    })
 }
 
 /// The graph's first one or two units on its input (`in_channels` channels).

@@ -133,7 +133,13 @@ impl KeptPoints {
                 sample.reflectances.resize(CHUNK, 0.0);
             }
             let mut kept = [0];
-            let out = ChunkOut { cells: &mut sample.cells, slots: &mut sample.slots, reflectances: &mut sample.reflectances, counts: &mut kept, inner_bounds: &[] };
+            let out = ChunkOut {
+                cells: &mut sample.cells,
+                slots: &mut sample.slots,
+                reflectances: &mut sample.reflectances,
+                counts: &mut kept,
+                inner_bounds: &[],
+            };
             classify_chunk(grid, &sample.points, out);
             let cells = &mut sample.cells[..kept[0]];
             cells.sort_unstable();
@@ -168,7 +174,8 @@ impl KeptPoints {
             self.slots.resize(len, 0);
             self.reflectances.resize(len, 0.0);
         }
-        self.counts.try_reserve(stretches.saturating_sub(self.counts.len()))?;
+        self.counts
+            .try_reserve(stretches.saturating_sub(self.counts.len()))?;
         self.counts.resize(stretches, 0);
         Ok(())
     }
@@ -176,10 +183,19 @@ impl KeptPoints {
     /// Band `band`'s kept points, chunk after chunk, in file order.
     pub fn band(&self, band: usize) -> impl Iterator<Item = ChunkKept<'_>> + Clone {
         let bands = self.bands();
-        self.counts.iter().enumerate().skip(band).step_by(bands).map(|(stretch, &n)| {
-            let range = stretch * CHUNK..stretch * CHUNK + n;
-            ChunkKept { cells: &self.cells[range.clone()], slots: &self.slots[range.clone()], reflectances: &self.reflectances[range] }
-        })
+        self.counts
+            .iter()
+            .enumerate()
+            .skip(band)
+            .step_by(bands)
+            .map(|(stretch, &n)| {
+                let range = stretch * CHUNK..stretch * CHUNK + n;
+                ChunkKept {
+                    cells: &self.cells[range.clone()],
+                    slots: &self.slots[range.clone()],
+                    reflectances: &self.reflectances[range],
+                }
+            })
     }
 
     /// How many points the last frame kept.
@@ -192,8 +208,18 @@ impl KeptPoints {
     pub fn classify(&mut self, grid: &Grid, points: &[[f32; 4]]) -> Tally {
         let bands = self.bands();
         let stretches = points.len().div_ceil(CHUNK) * bands;
-        assert!(self.cells.len() >= stretches * CHUNK && self.counts.len() == stretches, "reserve(points) comes first");
-        let KeptPoints { cells, slots, reflectances, counts, bounds, .. } = self;
+        assert!(
+            self.cells.len() >= stretches * CHUNK && self.counts.len() == stretches,
+            "reserve(points) comes first"
+        );
+        let KeptPoints {
+            cells,
+            slots,
+            reflectances,
+            counts,
+            bounds,
+            ..
+        } = self;
         let inner_bounds = &bounds[1..bands];
         let span = bands * CHUNK;
         cells[..stretches * CHUNK]
@@ -204,7 +230,17 @@ impl KeptPoints {
             .zip(counts.par_chunks_mut(bands))
             .map(|((((cells, slots), reflectances), points), counts)| {
                 counts.fill(0);
-                classify_chunk(grid, points, ChunkOut { cells, slots, reflectances, counts, inner_bounds })
+                classify_chunk(
+                    grid,
+                    points,
+                    ChunkOut {
+                        cells,
+                        slots,
+                        reflectances,
+                        counts,
+                        inner_bounds,
+                    },
+                )
             })
             .reduce(Tally::default, Tally::merge)
     }
@@ -272,20 +308,34 @@ fn classify_chunk(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
 
 fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let bands = out.inner_bounds.len() + 1;
-    assert!(points.len() <= CHUNK && out.counts.len() == bands, "a chunk's output has a count per band");
-    assert!([out.cells.len(), out.slots.len(), out.reflectances.len()].iter().all(|&l| l >= bands * CHUNK), "a stretch per band");
+    assert!(
+        points.len() <= CHUNK && out.counts.len() == bands,
+        "a chunk's output has a count per band"
+    );
+    assert!(
+        [out.cells.len(), out.slots.len(), out.reflectances.len()]
+            .iter()
+            .all(|&l| l >= bands * CHUNK),
+        "a stretch per band"
+    );
     match path {
         Path::Portable => classify_portable(grid, points, out),
         // SAFETY (both): the assert just before checks the CPU feature the callee needs
         // (cached by std, so the check costs a load per chunk).
         #[cfg(target_arch = "x86_64")]
         Path::Sse41 => {
-            assert!(std::arch::is_x86_feature_detected!("sse4.1"), "the SSE4.1 path on a CPU without it");
+            assert!(
+                std::arch::is_x86_feature_detected!("sse4.1"),
+                "the SSE4.1 path on a CPU without it"
+            );
             unsafe { sse41::classify(grid, points, out) }
         }
         #[cfg(target_arch = "x86_64")]
         Path::Avx512 => {
-            assert!(avx512_path_runs_here(), "the AVX-512 path on a CPU without AVX-512F and POPCNT");
+            assert!(
+                avx512_path_runs_here(),
+                "the AVX-512 path on a CPU without AVX-512F and POPCNT"
+            );
             unsafe { avx512::classify(grid, points, out) }
         }
     }

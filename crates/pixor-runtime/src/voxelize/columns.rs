@@ -71,26 +71,46 @@ impl Column<'_> {
 
 impl ColumnSet {
     fn iter(&self, words: usize) -> impl Iterator<Item = Column<'_>> + Clone {
-        self.entries[..self.len].iter().enumerate().map(move |(i, e)| {
-            let mask = if words == 1 { std::slice::from_ref(&e.mask) } else { &self.masks[i * words..(i + 1) * words] };
-            Column { cell: e.cell, count: e.count, sum: e.sum, mask }
-        })
+        self.entries[..self.len]
+            .iter()
+            .enumerate()
+            .map(move |(i, e)| {
+                let mask = if words == 1 {
+                    std::slice::from_ref(&e.mask)
+                } else {
+                    &self.masks[i * words..(i + 1) * words]
+                };
+                Column {
+                    cell: e.cell,
+                    count: e.count,
+                    sum: e.sum,
+                    mask,
+                }
+            })
     }
 
     /// Room for `columns` columns of `words` words (and, for the accumulators, one more
     /// cell than that), kept once grown.
-    fn reserve(&mut self, columns: usize, words: usize, accumulate: bool) -> Result<(), TryReserveError> {
+    fn reserve(
+        &mut self,
+        columns: usize,
+        words: usize,
+        accumulate: bool,
+    ) -> Result<(), TryReserveError> {
         if accumulate && self.new_cells.len() < columns + 1 {
-            self.new_cells.try_reserve_exact(columns + 1 - self.new_cells.len())?;
+            self.new_cells
+                .try_reserve_exact(columns + 1 - self.new_cells.len())?;
             self.new_cells.resize(columns + 1, 0);
         }
         if self.entries.len() < columns {
-            self.entries.try_reserve_exact(columns - self.entries.len())?;
+            self.entries
+                .try_reserve_exact(columns - self.entries.len())?;
             self.entries.resize(columns, Entry::default());
         }
         let mask_words = if words == 1 { 0 } else { columns * words };
         if self.masks.len() < mask_words {
-            self.masks.try_reserve_exact(mask_words - self.masks.len())?;
+            self.masks
+                .try_reserve_exact(mask_words - self.masks.len())?;
             self.masks.resize(mask_words, 0);
         }
         Ok(())
@@ -170,31 +190,53 @@ impl Columns {
     pub fn gather(&mut self, kept: &KeptPoints) -> Result<usize, TryReserveError> {
         let target = 1 - self.in_dense;
         self.latest = target;
-        self.frames[target].bands.iter_mut().for_each(|set| set.len = 0);
+        self.frames[target]
+            .bands
+            .iter_mut()
+            .for_each(|set| set.len = 0);
         let points = kept.len();
         // A column's count is at most the frame's kept points.
         let count_bits = usize::BITS - points.leading_zeros();
-        let accumulate = !self.accumulators.is_empty() && self.flag_channels + count_bits as usize <= 64;
+        let accumulate =
+            !self.accumulators.is_empty() && self.flag_channels + count_bits as usize <= 64;
         if !accumulate && self.column_of_cell.is_empty() {
             self.column_of_cell.try_reserve_exact(self.cells)?;
             self.column_of_cell.resize(self.cells, 0);
         }
-        let Columns { accumulators, column_of_cell, words, frames, flag_channels, .. } = self;
+        let Columns {
+            accumulators,
+            column_of_cell,
+            words,
+            frames,
+            flag_channels,
+            ..
+        } = self;
         let (words, count_shift) = (*words, *flag_channels as u32);
         let bounds = kept.bounds();
         let frame = &mut frames[target];
-        frame.bands.resize_with(bounds.len() - 1, ColumnSet::default);
+        frame
+            .bands
+            .resize_with(bounds.len() - 1, ColumnSet::default);
         // A band has no more columns than its kept points, nor than its cells.
         for (band, (set, bound)) in frame.bands.iter_mut().zip(bounds.windows(2)).enumerate() {
             let band_points: usize = kept.band(band).map(|chunk| chunk.cells.len()).sum();
-            set.reserve(band_points.min((bound[1] - bound[0]) as usize), words, accumulate)?;
+            set.reserve(
+                band_points.min((bound[1] - bound[0]) as usize),
+                words,
+                accumulate,
+            )?;
         }
         if accumulate {
             let jobs = split_by(accumulators, bounds, &mut frame.bands);
-            jobs.into_par_iter().for_each(|(band, first, scratch, set)| accumulate_band(kept.band(band), first, scratch, set, count_shift));
+            jobs.into_par_iter()
+                .for_each(|(band, first, scratch, set)| {
+                    accumulate_band(kept.band(band), first, scratch, set, count_shift)
+                });
         } else {
             let jobs = split_by(column_of_cell, bounds, &mut frame.bands);
-            jobs.into_par_iter().for_each(|(band, first, table, set)| gather_band(kept.band(band), first, table, set, words));
+            jobs.into_par_iter().for_each(|(band, first, table, set)| {
+                gather_band(kept.band(band), first, table, set, words)
+            });
         }
         Ok(frame.len())
     }
@@ -205,28 +247,34 @@ impl Columns {
         let reflectance_plane = bev.len() / cells - 1;
         let planes_per_task = (reflectance_plane + 1).div_ceil(rayon::current_num_threads().max(1));
         let (old, new) = (&self.frames[self.in_dense], &self.frames[self.latest]);
-        bev.par_chunks_mut(planes_per_task * cells).enumerate().for_each(|(task, group)| {
-            let first = task * planes_per_task;
-            let planes = first..first + group.len() / cells;
-            for (frame, flag) in [(old, 0.0), (new, 1.0)] {
-                for column in frame.iter(words) {
-                    for plane in set_bits(column.mask, planes.clone()) {
-                        group[(plane - first) * cells + column.cell as usize] = flag;
-                    }
-                    if planes.contains(&reflectance_plane) {
-                        let mean = if flag == 0.0 { 0.0 } else { column.mean() };
-                        group[(reflectance_plane - first) * cells + column.cell as usize] = mean;
+        bev.par_chunks_mut(planes_per_task * cells)
+            .enumerate()
+            .for_each(|(task, group)| {
+                let first = task * planes_per_task;
+                let planes = first..first + group.len() / cells;
+                for (frame, flag) in [(old, 0.0), (new, 1.0)] {
+                    for column in frame.iter(words) {
+                        for plane in set_bits(column.mask, planes.clone()) {
+                            group[(plane - first) * cells + column.cell as usize] = flag;
+                        }
+                        if planes.contains(&reflectance_plane) {
+                            let mean = if flag == 0.0 { 0.0 } else { column.mean() };
+                            group[(reflectance_plane - first) * cells + column.cell as usize] =
+                                mean;
+                        }
                     }
                 }
-            }
-        });
+            });
         self.in_dense = self.latest;
     }
 }
 
 /// The set bits of `mask` that lie in `range`, in increasing order.
 #[inline(always)]
-pub(super) fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
+pub(super) fn set_bits(
+    mask: &[u64],
+    range: std::ops::Range<usize>,
+) -> impl Iterator<Item = usize> + '_ {
     let words = range.start / 64..range.end.div_ceil(64).min(mask.len());
     words.flat_map(move |w| {
         let mut bits = mask[w] & word_range_mask(w, &range);
@@ -243,7 +291,10 @@ pub(super) fn set_bits(mask: &[u64], range: std::ops::Range<usize>) -> impl Iter
 /// The bits of word `w` (bits `64 w .. 64 w + 64`) that lie in `range`.
 #[inline(always)]
 fn word_range_mask(w: usize, range: &std::ops::Range<usize>) -> u64 {
-    let (lo, hi) = (range.start.saturating_sub(w * 64).min(64), range.end.saturating_sub(w * 64).min(64));
+    let (lo, hi) = (
+        range.start.saturating_sub(w * 64).min(64),
+        range.end.saturating_sub(w * 64).min(64),
+    );
     let below = |n: usize| if n >= 64 { u64::MAX } else { (1u64 << n) - 1 };
     below(hi) & !below(lo)
 }

@@ -50,8 +50,15 @@ impl Grid {
             out_of_range: layout.out_of_range,
         };
         // Cell indices are stored as u32; the tensor length must fit a usize.
-        let too_large = || VoxelizeError::GridTooLarge { channels: grid.channels(), rows, columns };
-        let cells = rows.checked_mul(columns).filter(|&c| c <= u32::MAX as usize).ok_or_else(too_large)?;
+        let too_large = || VoxelizeError::GridTooLarge {
+            channels: grid.channels(),
+            rows,
+            columns,
+        };
+        let cells = rows
+            .checked_mul(columns)
+            .filter(|&c| c <= u32::MAX as usize)
+            .ok_or_else(too_large)?;
         cells.checked_mul(grid.channels()).ok_or_else(too_large)?;
         Ok(grid)
     }
@@ -86,14 +93,17 @@ impl Grid {
         let [x_min, y_min, z_min] = self.origin;
         // x, then y, then z: a point off the grid in x (half a KITTI sweep lies behind the
         // sensor) costs one index, not three. A NaN index, unreachable here, counts as off.
-        let in_axis = |index: Option<i64>, cells: usize| index.filter(|i| (0..cells as i64).contains(i));
+        let in_axis =
+            |index: Option<i64>, cells: usize| index.filter(|i| (0..cells as i64).contains(i));
         let Some(ix) = in_axis(cell_index(x, x_min, self.res_xy), self.columns) else {
             return PointCode::OutsideGrid;
         };
         let Some(iy) = in_axis(cell_index(y, y_min, self.res_xy), self.rows) else {
             return PointCode::OutsideGrid;
         };
-        let Some(iz) = cell_index(z, z_min, self.res_z) else { return PointCode::NonFinite };
+        let Some(iz) = cell_index(z, z_min, self.res_z) else {
+            return PointCode::NonFinite;
+        };
         let slot = if (0..self.slices as i64).contains(&iz) {
             iz as usize
         } else if self.out_of_range == OutOfRange::Drop {
@@ -104,6 +114,9 @@ impl Grid {
             self.slices + 1
         };
         // In range of u32: from_config bounds rows * columns, and slices by the config's limit.
-        PointCode::Kept { cell: (iy as usize * self.columns + ix as usize) as u32, slot: slot as u32 }
+        PointCode::Kept {
+            cell: (iy as usize * self.columns + ix as usize) as u32,
+            slot: slot as u32,
+        }
     }
 }

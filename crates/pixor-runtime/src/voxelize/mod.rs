@@ -55,16 +55,35 @@ pub use view::{OccupiedColumn, VoxelColumns};
 pub enum VoxelizeError {
     #[error("voxelizer: invalid detector config: {0}")]
     Config(ConfigError),
-    #[error("voxelizer: a {channels}x{rows}x{columns} BEV grid is too large (cell indices are 32-bit)")]
-    GridTooLarge { channels: usize, rows: usize, columns: usize },
-    #[error("voxelizer: the BEV buffer holds {actual} floats but the tensor {shape:?} needs {expected}")]
-    BufferLength { actual: usize, expected: usize, shape: [usize; 4] },
-    #[error("voxelizer: a cloud of {points} points is more than the {} a frame may hold", u32::MAX)]
+    #[error(
+        "voxelizer: a {channels}x{rows}x{columns} BEV grid is too large (cell indices are 32-bit)"
+    )]
+    GridTooLarge {
+        channels: usize,
+        rows: usize,
+        columns: usize,
+    },
+    #[error(
+        "voxelizer: the BEV buffer holds {actual} floats but the tensor {shape:?} needs {expected}"
+    )]
+    BufferLength {
+        actual: usize,
+        expected: usize,
+        shape: [usize; 4],
+    },
+    #[error(
+        "voxelizer: a cloud of {points} points is more than the {} a frame may hold",
+        u32::MAX
+    )]
     TooManyPoints { points: usize },
     #[error("voxelizer: {0}")]
     Environment(crate::environment::EnvironmentError),
     #[error("voxelizer: cannot allocate scratch for {len} {what}: {source}")]
-    Allocation { what: &'static str, len: usize, source: TryReserveError },
+    Allocation {
+        what: &'static str,
+        len: usize,
+        source: TryReserveError,
+    },
 }
 
 /// What became of a frame's points.
@@ -115,8 +134,13 @@ impl Voxelizer {
     pub fn new(config: &DetectorConfig) -> Result<Self, VoxelizeError> {
         crate::environment::voxelize_simd_cap().map_err(VoxelizeError::Environment)?;
         let grid = Grid::from_config(config)?;
-        let columns = Columns::new(grid.cells(), grid.flag_channels()).map_err(allocation("per-cell column scratch", grid.cells()))?;
-        Ok(Voxelizer { grid, kept: KeptPoints::default(), columns })
+        let columns = Columns::new(grid.cells(), grid.flag_channels())
+            .map_err(allocation("per-cell column scratch", grid.cells()))?;
+        Ok(Voxelizer {
+            grid,
+            kept: KeptPoints::default(),
+            columns,
+        })
     }
 
     /// Elements of the tensor, `C * H * W`.
@@ -135,7 +159,11 @@ impl Voxelizer {
     /// written by the previous call are cleared (clearing them in a fresh zeroed buffer is
     /// harmless, so a new buffer needs no new voxelizer). A wrong-length buffer is an
     /// error and leaves the voxelizer's state untouched.
-    pub fn voxelize(&mut self, points: &[[f32; 4]], bev: &mut [f32]) -> Result<VoxelStats, VoxelizeError> {
+    pub fn voxelize(
+        &mut self,
+        points: &[[f32; 4]],
+        bev: &mut [f32],
+    ) -> Result<VoxelStats, VoxelizeError> {
         if bev.len() != self.tensor_len() {
             return Err(VoxelizeError::BufferLength {
                 actual: bev.len(),
@@ -157,10 +185,17 @@ impl Voxelizer {
         if u32::try_from(n).is_err() {
             return Err(VoxelizeError::TooManyPoints { points: n });
         }
-        self.kept.place_bounds(&self.grid, points, rayon::current_num_threads().clamp(1, classify::MAX_BANDS));
+        self.kept.place_bounds(
+            &self.grid,
+            points,
+            rayon::current_num_threads().clamp(1, classify::MAX_BANDS),
+        );
         self.kept.reserve(n).map_err(allocation("kept points", n))?;
         let tally = self.kept.classify(&self.grid, points);
-        let occupied_columns = self.columns.gather(&self.kept).map_err(allocation("occupied columns", n))?;
+        let occupied_columns = self
+            .columns
+            .gather(&self.kept)
+            .map_err(allocation("occupied columns", n))?;
         Ok(VoxelStats {
             points: n,
             non_finite: tally.non_finite,
@@ -174,7 +209,11 @@ impl Voxelizer {
     /// non-zero, and the values there. After a call that failed to allocate they are
     /// those of the frame before it, or none.
     pub fn columns(&self) -> VoxelColumns<'_> {
-        VoxelColumns { frame: self.columns.latest(), words: self.columns.words, flag_channels: self.grid.flag_channels(), cells: self.grid.cells() }
+        VoxelColumns {
+            frame: self.columns.latest(),
+            words: self.columns.words,
+            flag_channels: self.grid.flag_channels(),
+            cells: self.grid.cells(),
+        }
     }
 }
-

@@ -8,7 +8,10 @@ use super::{zeroed, VoxelizeError};
 /// The BEV tensor of `points` under `config`, computed one point at a time into a fresh
 /// zeroed buffer, with the contract of the [module](super) and none of [`super::Voxelizer`]'s
 /// compaction, column gathering or incremental clearing.
-pub fn voxelize_naive(config: &DetectorConfig, points: &[[f32; 4]]) -> Result<Vec<f32>, VoxelizeError> {
+pub fn voxelize_naive(
+    config: &DetectorConfig,
+    points: &[[f32; 4]],
+) -> Result<Vec<f32>, VoxelizeError> {
     let grid = Grid::from_config(config)?;
     let (width, height, slices) = (grid.columns as i64, grid.rows as i64, grid.slices as i64);
     let cells = grid.cells();
@@ -20,9 +23,11 @@ pub fn voxelize_naive(config: &DetectorConfig, points: &[[f32; 4]]) -> Result<Ve
         if !(x.is_finite() && y.is_finite() && z.is_finite() && reflectance.is_finite()) {
             continue;
         }
-        let (Some(ix), Some(iy), Some(iz)) =
-            (cell_index(x, x_min, grid.res_xy), cell_index(y, y_min, grid.res_xy), cell_index(z, z_min, grid.res_z))
-        else {
+        let (Some(ix), Some(iy), Some(iz)) = (
+            cell_index(x, x_min, grid.res_xy),
+            cell_index(y, y_min, grid.res_xy),
+            cell_index(z, z_min, grid.res_z),
+        ) else {
             continue;
         };
         if ix < 0 || ix >= width || iy < 0 || iy >= height {

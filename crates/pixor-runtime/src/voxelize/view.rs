@@ -33,7 +33,9 @@ impl<'a> VoxelColumns<'a> {
     /// The occupied columns, each once, grouped by bands of cells (in no order a caller
     /// should rely on).
     pub fn iter(&self) -> impl Iterator<Item = OccupiedColumn<'a>> + 'a {
-        self.frame.iter(self.words).map(|column| OccupiedColumn { column })
+        self.frame
+            .iter(self.words)
+            .map(|column| OccupiedColumn { column })
     }
 
     /// The channel of the mean reflectance (the last one); channels before it hold flags.
@@ -47,7 +49,11 @@ impl<'a> VoxelColumns<'a> {
     /// # Panics
     /// If `bev` is not `(flag channels + 1) * H * W` floats long.
     pub fn write_into(&self, bev: &mut [f32]) {
-        assert_eq!(bev.len(), (self.flag_channels + 1) * self.cells, "a dense tensor of the voxelizer's shape");
+        assert_eq!(
+            bev.len(),
+            (self.flag_channels + 1) * self.cells,
+            "a dense tensor of the voxelizer's shape"
+        );
         for column in self.iter() {
             let cell = column.cell() as usize;
             for channel in column.flag_channels() {

@@ -2,15 +2,28 @@
 //! derives the input shape and channel names from its grid the same way.
 
 use pixor_config::{
-    axis_cells, CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi, YawConvention, FORMAT_VERSION,
+    axis_cells, CellAnchor, ChannelLayout, DetectorConfig, OutOfRange, Resolution, Roi,
+    YawConvention, FORMAT_VERSION,
 };
 
 /// A valid config over `roi` at `resolution` with `slices` height slices: identity target
 /// normalization and the paper's decoding settings, which a test overrides with struct
 /// update syntax where it needs others.
-pub fn test_config(roi: Roi, resolution: Resolution, slices: usize, out_of_range: OutOfRange, anchor: CellAnchor) -> DetectorConfig {
-    let layout = ChannelLayout { height_slices: slices, out_of_range };
-    let (nx, ny) = (axis_cells(roi.x, resolution.xy), axis_cells(roi.y, resolution.xy));
+pub fn test_config(
+    roi: Roi,
+    resolution: Resolution,
+    slices: usize,
+    out_of_range: OutOfRange,
+    anchor: CellAnchor,
+) -> DetectorConfig {
+    let layout = ChannelLayout {
+        height_slices: slices,
+        out_of_range,
+    };
+    let (nx, ny) = (
+        axis_cells(roi.x, resolution.xy),
+        axis_cells(roi.y, resolution.xy),
+    );
     let config = DetectorConfig {
         format_version: FORMAT_VERSION,
         profile: "runtime-test".into(),

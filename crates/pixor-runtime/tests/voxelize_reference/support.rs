@@ -7,9 +7,7 @@ use std::path::{Path, PathBuf};
 
 use ndarray_npy::npy::header::Header;
 use ndarray_npy::ReadableElement;
-use pixor_config::{
-    CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi,
-};
+use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
 use pixor_runtime::voxelize::VoxelStats;
 
 /// The contract is bit-exact: no element may differ at all.
@@ -17,46 +15,87 @@ const MAX_DIFFERING_ELEMENTS: usize = 0;
 /// Differing cells listed in a failure message.
 const DIFFERENCES_SHOWN: usize = 12;
 
-pub fn config(roi: Roi, resolution: Resolution, slices: usize, out_of_range: OutOfRange, anchor: CellAnchor) -> DetectorConfig {
+pub fn config(
+    roi: Roi,
+    resolution: Resolution,
+    slices: usize,
+    out_of_range: OutOfRange,
+    anchor: CellAnchor,
+) -> DetectorConfig {
     crate::common::test_config(roi, resolution, slices, out_of_range, anchor)
 }
 
-pub const KITTI_ROI: Roi = Roi { x: [0.0, 70.0], y: [-40.0, 40.0], z: [-2.5, 1.0] };
+pub const KITTI_ROI: Roi = Roi {
+    x: [0.0, 70.0],
+    y: [-40.0, 40.0],
+    z: [-2.5, 1.0],
+};
 const KITTI_RESOLUTION: Resolution = Resolution { xy: 0.1, z: 0.1 };
 
 /// The paper's 38-channel input, 800 x 700.
 pub fn paper() -> DetectorConfig {
-    let c = config(KITTI_ROI, KITTI_RESOLUTION, 35, OutOfRange::Channels, CellAnchor::Center);
+    let c = config(
+        KITTI_ROI,
+        KITTI_RESOLUTION,
+        35,
+        OutOfRange::Channels,
+        CellAnchor::Center,
+    );
     assert_eq!(c.input_shape, [1, 38, 800, 700]);
     c
 }
 
 /// philip-huang/PIXOR's 36-channel input.
 pub fn philip_huang() -> DetectorConfig {
-    let c = config(KITTI_ROI, KITTI_RESOLUTION, 35, OutOfRange::Drop, CellAnchor::Corner);
+    let c = config(
+        KITTI_ROI,
+        KITTI_RESOLUTION,
+        35,
+        OutOfRange::Drop,
+        CellAnchor::Corner,
+    );
     assert_eq!(c.input_shape, [1, 36, 800, 700]);
     c
 }
 
 pub fn read_bin(path: &Path) -> Vec<[f32; 4]> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(bytes.len() % 16, 0, "{}: {} bytes is not whole points", path.display(), bytes.len());
+    assert_eq!(
+        bytes.len() % 16,
+        0,
+        "{}: {} bytes is not whole points",
+        path.display(),
+        bytes.len()
+    );
     bytes
         .chunks_exact(16)
-        .map(|record| std::array::from_fn(|k| f32::from_le_bytes(record[4 * k..4 * k + 4].try_into().unwrap())))
+        .map(|record| {
+            std::array::from_fn(|k| {
+                f32::from_le_bytes(record[4 * k..4 * k + 4].try_into().unwrap())
+            })
+        })
         .collect()
 }
 
 pub fn write_bin(path: &Path, points: &[[f32; 4]]) {
-    let bytes: Vec<u8> = points.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+    let bytes: Vec<u8> = points
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     std::fs::write(path, bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
 }
 
 fn read_npy_f32(path: &Path) -> (Vec<usize>, Vec<f32>) {
     let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut reader = std::io::BufReader::new(file);
-    let header = Header::from_reader(&mut reader).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert!(!header.layout.is_fortran(), "{}: Fortran order", path.display());
+    let header =
+        Header::from_reader(&mut reader).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        !header.layout.is_fortran(),
+        "{}: Fortran order",
+        path.display()
+    );
     let len = header.shape.iter().product();
     let data = f32::read_to_end_exact_vec(&mut reader, &header.type_descriptor, len)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -71,14 +110,28 @@ pub struct Reference {
 
 impl Reference {
     /// Runs the script once on `bins`, which must have distinct stems.
-    pub fn run(python: &Path, config: &DetectorConfig, work_dir: &Path, bins: &[PathBuf]) -> Reference {
+    pub fn run(
+        python: &Path,
+        config: &DetectorConfig,
+        work_dir: &Path,
+        bins: &[PathBuf],
+    ) -> Reference {
         let config_path = work_dir.join("config.json");
         std::fs::write(&config_path, config.to_json()).unwrap();
         let out_dir = work_dir.join("reference");
-        let mut args: Vec<&OsStr> = vec!["--config".as_ref(), config_path.as_ref(), "--out".as_ref(), out_dir.as_ref()];
+        let mut args: Vec<&OsStr> = vec![
+            "--config".as_ref(),
+            config_path.as_ref(),
+            "--out".as_ref(),
+            out_dir.as_ref(),
+        ];
         args.extend(bins.iter().map(|b| b.as_os_str()));
         let stdout = pixor_testkit::run_tool(python, "voxelize_reference.py", &args);
-        let stats = stdout.lines().filter_map(|line| line.strip_prefix("STATS ")).map(parse_stats).collect();
+        let stats = stdout
+            .lines()
+            .filter_map(|line| line.strip_prefix("STATS "))
+            .map(parse_stats)
+            .collect();
         Reference { out_dir, stats }
     }
 
@@ -87,7 +140,10 @@ impl Reference {
     }
 
     pub fn stats(&self, stem: &str) -> VoxelStats {
-        *self.stats.get(stem).unwrap_or_else(|| panic!("no STATS line for {stem}"))
+        *self
+            .stats
+            .get(stem)
+            .unwrap_or_else(|| panic!("no STATS line for {stem}"))
     }
 }
 
@@ -96,11 +152,22 @@ fn parse_stats(line: &str) -> (String, VoxelStats) {
     let stem = words.next().expect("STATS line names its stem").to_string();
     let fields: HashMap<&str, usize> = words
         .map(|w| {
-            let (key, value) = w.split_once('=').unwrap_or_else(|| panic!("bad STATS field {w:?}"));
-            (key, value.parse().unwrap_or_else(|e| panic!("bad STATS value {w:?}: {e}")))
+            let (key, value) = w
+                .split_once('=')
+                .unwrap_or_else(|| panic!("bad STATS field {w:?}"));
+            (
+                key,
+                value
+                    .parse()
+                    .unwrap_or_else(|e| panic!("bad STATS value {w:?}: {e}")),
+            )
         })
         .collect();
-    let field = |k: &str| *fields.get(k).unwrap_or_else(|| panic!("STATS line lacks {k}: {line}"));
+    let field = |k: &str| {
+        *fields
+            .get(k)
+            .unwrap_or_else(|| panic!("STATS line lacks {k}: {line}"))
+    };
     let stats = VoxelStats {
         points: field("points"),
         non_finite: field("non_finite"),
@@ -113,9 +180,15 @@ fn parse_stats(line: &str) -> (String, VoxelStats) {
 
 /// Fails listing the first differing (channel, row, column) cells with both values.
 pub fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], reference: &[f32]) {
-    assert_eq!(ours.len(), reference.len(), "{label}: tensor lengths differ");
+    assert_eq!(
+        ours.len(),
+        reference.len(),
+        "{label}: tensor lengths differ"
+    );
     let [_, _, height, width] = shape;
-    let differing: Vec<usize> = (0..ours.len()).filter(|&i| ours[i].to_bits() != reference[i].to_bits()).collect();
+    let differing: Vec<usize> = (0..ours.len())
+        .filter(|&i| ours[i].to_bits() != reference[i].to_bits())
+        .collect();
     if differing.len() > MAX_DIFFERING_ELEMENTS {
         let listed: Vec<String> = differing
             .iter()
@@ -131,7 +204,11 @@ pub fn assert_same_bits(label: &str, shape: [usize; 4], ours: &[f32], reference:
                 )
             })
             .collect();
-        panic!("{label}: {} elements differ; first:\n  {}", differing.len(), listed.join("\n  "));
+        panic!(
+            "{label}: {} elements differ; first:\n  {}",
+            differing.len(),
+            listed.join("\n  ")
+        );
     }
 }
 

@@ -15,7 +15,10 @@ pub struct Listing {
 /// Lists every input; a folder that cannot be read, an entry of it that cannot be read or a
 /// folder with no `.bin` is a problem of its own and does not stop the other inputs.
 pub fn list_inputs(inputs: &[PathBuf]) -> Listing {
-    let mut listing = Listing { files: Vec::new(), problems: Vec::new() };
+    let mut listing = Listing {
+        files: Vec::new(),
+        problems: Vec::new(),
+    };
     for input in inputs {
         if input.is_dir() {
             if let Err(e) = list_folder(input, &mut listing) {
@@ -30,7 +33,8 @@ pub fn list_inputs(inputs: &[PathBuf]) -> Listing {
 }
 
 fn list_folder(dir: &Path, listing: &mut Listing) -> anyhow::Result<()> {
-    let entries = std::fs::read_dir(dir).with_context(|| format!("{}: cannot list this folder", dir.display()))?;
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list this folder", dir.display()))?;
     let mut found = Vec::new();
     let mut unreadable = 0;
     for entry in entries {
@@ -43,7 +47,10 @@ fn list_folder(dir: &Path, listing: &mut Listing) -> anyhow::Result<()> {
             }
             Err(e) => {
                 unreadable += 1;
-                listing.problems.push(anyhow!("{}: an entry of this folder cannot be read: {e}", dir.display()));
+                listing.problems.push(anyhow!(
+                    "{}: an entry of this folder cannot be read: {e}",
+                    dir.display()
+                ));
             }
         }
     }
@@ -66,7 +73,9 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 pub fn frame_name(path: &Path) -> String {
-    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
 /// Refuses inputs whose outputs would collide: one file per frame name.

@@ -23,7 +23,9 @@ pub fn install() {
             eprintln!("pixor: interrupted again: stopped now (every output written is complete; rerun with --skip-existing to finish)");
             std::process::exit(INTERRUPTED_EXIT.into());
         }
-        eprintln!("pixor: interrupted: stopping after the current frame (interrupt again to stop now)");
+        eprintln!(
+            "pixor: interrupted: stopping after the current frame (interrupt again to stop now)"
+        );
     });
     if let Err(e) = installed {
         eprintln!("pixor: warning: cannot catch Ctrl-C ({e}): an interrupt stops the batch without a summary");

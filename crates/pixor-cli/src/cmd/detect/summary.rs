@@ -23,7 +23,10 @@ impl Failure {
         if !reason.contains(&name) {
             reason = format!("{name}: {reason}");
         }
-        Failure { file: file.to_path_buf(), reason }
+        Failure {
+            file: file.to_path_buf(),
+            reason,
+        }
     }
 }
 
@@ -41,7 +44,12 @@ pub struct Outcome<'a> {
 
 impl<'a> Outcome<'a> {
     pub fn new(files: &'a [PathBuf], problems: Vec<anyhow::Error>) -> Self {
-        Outcome { files, problems, failures: Vec::new(), attempted: 0 }
+        Outcome {
+            files,
+            problems,
+            failures: Vec::new(),
+            attempted: 0,
+        }
     }
 
     /// Prints the summary on stderr and returns the exit code: 130 when an interrupt left
@@ -59,12 +67,25 @@ impl<'a> Outcome<'a> {
             eprintln!("pixor: {} input(s) gave no frames", self.problems.len());
         }
         if !self.failures.is_empty() {
-            let names: Vec<String> = self.failures.iter().map(|f| f.file.display().to_string()).collect();
-            eprintln!("pixor: {} of {} frame(s) failed: {}", self.failures.len(), total, names.join(", "));
+            let names: Vec<String> = self
+                .failures
+                .iter()
+                .map(|f| f.file.display().to_string())
+                .collect();
+            eprintln!(
+                "pixor: {} of {} frame(s) failed: {}",
+                self.failures.len(),
+                total,
+                names.join(", ")
+            );
         }
         if self.attempted < total {
             let undone = &self.files[self.attempted..];
-            let mut names: Vec<String> = undone.iter().take(UNDONE_NAMED).map(|f| f.display().to_string()).collect();
+            let mut names: Vec<String> = undone
+                .iter()
+                .take(UNDONE_NAMED)
+                .map(|f| f.display().to_string())
+                .collect();
             if undone.len() > UNDONE_NAMED {
                 names.push(format!("and {} more", undone.len() - UNDONE_NAMED));
             }

@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use pixor_runtime::{Backend, Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
 use pixor_runtime::decode::Candidate;
-use pixor_verify::{compare_detections, compare_map, compare_voxels, BoxSets, Decisions, ScoredBox};
+use pixor_runtime::{Backend, Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
+use pixor_verify::{
+    compare_detections, compare_map, compare_voxels, BoxSets, Decisions, ScoredBox,
+};
 
 use super::backend_args::OrtArgs;
 use super::detect::{check_unique_frames, expand_inputs, frame_name};
@@ -61,11 +63,17 @@ struct Pipelines {
 }
 
 fn scored(detections: &[Detection]) -> Vec<ScoredBox> {
-    detections.iter().map(|d| ScoredBox::new(d.bev_box(), d.score as f64)).collect()
+    detections
+        .iter()
+        .map(|d| ScoredBox::new(d.bev_box(), d.score as f64))
+        .collect()
 }
 
 fn scored_candidates(candidates: &[Candidate]) -> Vec<ScoredBox> {
-    candidates.iter().map(|c| ScoredBox::new(c.bbox, c.score as f64)).collect()
+    candidates
+        .iter()
+        .map(|c| ScoredBox::new(c.bbox, c.score as f64))
+        .collect()
 }
 
 fn same_bits(a: &[f32], b: &[f32]) -> bool {
@@ -73,7 +81,10 @@ fn same_bits(a: &[f32], b: &[f32]) -> bool {
 }
 
 impl Pipelines {
-    fn run_both(&mut self, points: &[[f32; 4]]) -> anyhow::Result<((FrameResult, NetworkOutput), (FrameResult, NetworkOutput))> {
+    fn run_both(
+        &mut self,
+        points: &[[f32; 4]],
+    ) -> anyhow::Result<((FrameResult, NetworkOutput), (FrameResult, NetworkOutput))> {
         let ours = self.tract.detect_with_maps(points).context("tract")?;
         let reference = self.ort.detect_with_maps(points).context("onnxruntime")?;
         Ok((ours, reference))
@@ -121,28 +132,56 @@ impl Pipelines {
         if self.fault == Some(Stage::Network) {
             perturb_peak(&mut ours_maps.cls);
         }
-        let (cls, reg) = (compare_map("cls", &ours_maps.cls, &theirs_maps.cls), compare_map("reg", &ours_maps.reg, &theirs_maps.reg));
+        let (cls, reg) = (
+            compare_map("cls", &ours_maps.cls, &theirs_maps.cls),
+            compare_map("reg", &ours_maps.reg, &theirs_maps.reg),
+        );
         let network_ok = same_input && cls.ok && reg.ok;
-        report.network = Some(NetworkReport { same_input, cls, reg, ok: network_ok });
+        report.network = Some(NetworkReport {
+            same_input,
+            cls,
+            reg,
+            ok: network_ok,
+        });
         let mut ours_boxes = scored(&ours.detections);
         if self.fault == Some(Stage::Detections) {
             shift_first_box(&mut ours_boxes);
         }
         let (score_threshold, nms_iou) = self.tract.thresholds();
-        let decisions = Decisions { score_threshold: score_threshold as f64, nms_iou, pre_nms_top_k: self.tract.config().pre_nms_top_k };
-        let (ours_candidates, theirs_candidates) = (scored_candidates(self.tract.last_candidates()), scored_candidates(self.ort.last_candidates()));
+        let decisions = Decisions {
+            score_threshold: score_threshold as f64,
+            nms_iou,
+            pre_nms_top_k: self.tract.config().pre_nms_top_k,
+        };
+        let (ours_candidates, theirs_candidates) = (
+            scored_candidates(self.tract.last_candidates()),
+            scored_candidates(self.ort.last_candidates()),
+        );
         let theirs_boxes = scored(&theirs.detections);
         report.detections = Some(compare_detections(
-            BoxSets { kept: &ours_boxes, candidates: &ours_candidates },
-            BoxSets { kept: &theirs_boxes, candidates: &theirs_candidates },
+            BoxSets {
+                kept: &ours_boxes,
+                candidates: &ours_candidates,
+            },
+            BoxSets {
+                kept: &theirs_boxes,
+                candidates: &theirs_candidates,
+            },
             &decisions,
         ));
         let verdicts = [
             (Stage::Voxels, report.voxels.as_ref().is_some_and(|v| v.ok)),
             (Stage::Network, network_ok),
-            (Stage::Detections, report.detections.as_ref().is_some_and(|d| d.ok)),
+            (
+                Stage::Detections,
+                report.detections.as_ref().is_some_and(|d| d.ok),
+            ),
         ];
-        report.failed_stages = verdicts.iter().filter(|(_, ok)| !ok).map(|(s, _)| *s).collect();
+        report.failed_stages = verdicts
+            .iter()
+            .filter(|(_, ok)| !ok)
+            .map(|(s, _)| *s)
+            .collect();
         report
     }
 }
@@ -168,7 +207,16 @@ fn perturb_peak(map: &mut [f32]) {
 fn shift_first_box(boxes: &mut Vec<ScoredBox>) {
     match boxes.first_mut() {
         Some(b) => b.bbox.x += 0.5,
-        None => boxes.push(ScoredBox::new(pixor_geometry::BevBox { x: 10.0, y: 0.0, yaw: 0.0, w: 1.6, l: 3.9 }, 0.5)),
+        None => boxes.push(ScoredBox::new(
+            pixor_geometry::BevBox {
+                x: 10.0,
+                y: 0.0,
+                yaw: 0.0,
+                w: 1.6,
+                l: 3.9,
+            },
+            0.5,
+        )),
     }
 }
 
@@ -186,8 +234,16 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let tract = crate::default_model::load_detector(model, &options(Backend::Tract))?;
     let ort = crate::default_model::load_detector(model, &options(args.ort.backend()?))?;
     let reference = VoxelReference::new(args.python.as_deref(), &tract.config().to_json())?;
-    let voxel_reference = format!("tools/voxelize_reference.py on {}", reference.python().display());
-    let mut pipelines = Pipelines { tract, ort, reference, fault: args.inject_fault };
+    let voxel_reference = format!(
+        "tools/voxelize_reference.py on {}",
+        reference.python().display()
+    );
+    let mut pipelines = Pipelines {
+        tract,
+        ort,
+        reference,
+        fault: args.inject_fault,
+    };
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
     let ours = match (pipelines.tract.sparse_stem_layers(), pipelines.tract.fused_conv_units()) {
         (0, 0) => "tract (the graph as exported)".to_string(),
@@ -219,8 +275,23 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         .frames
         .iter()
         .filter(|f| !f.failed_stages.is_empty())
-        .map(|f| format!("{} at {}", f.frame, f.failed_stages.iter().map(|s| s.name()).collect::<Vec<_>>().join("+")))
+        .map(|f| {
+            format!(
+                "{} at {}",
+                f.frame,
+                f.failed_stages
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join("+")
+            )
+        })
         .collect();
-    eprintln!("pixor: verify failed: {} of {} frame(s): {}", failed.len(), report.frames.len(), failed.join(", "));
+    eprintln!(
+        "pixor: verify failed: {} of {} frame(s): {}",
+        failed.len(),
+        report.frames.len(),
+        failed.join(", ")
+    );
     Ok(ExitCode::FAILURE)
 }

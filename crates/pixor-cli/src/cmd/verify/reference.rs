@@ -20,11 +20,17 @@ impl VoxelReference {
     pub fn new(python: Option<&Path>, config_json: &str) -> anyhow::Result<Self> {
         let python = match python {
             Some(p) => p.to_path_buf(),
-            None => std::env::var_os("PIXOR_PYTHON").filter(|v| !v.is_empty()).map(PathBuf::from).unwrap_or_else(|| "python3".into()),
+            None => std::env::var_os("PIXOR_PYTHON")
+                .filter(|v| !v.is_empty())
+                .map(PathBuf::from)
+                .unwrap_or_else(|| "python3".into()),
         };
-        let dir = tempfile::tempdir().context("creating a scratch folder for the voxelizer reference")?;
-        std::fs::write(dir.path().join("voxelize_reference.py"), SCRIPT).context("writing the voxelizer reference")?;
-        std::fs::write(dir.path().join("config.json"), config_json).context("writing the config for the reference")?;
+        let dir =
+            tempfile::tempdir().context("creating a scratch folder for the voxelizer reference")?;
+        std::fs::write(dir.path().join("voxelize_reference.py"), SCRIPT)
+            .context("writing the voxelizer reference")?;
+        std::fs::write(dir.path().join("config.json"), config_json)
+            .context("writing the config for the reference")?;
         let probe = Command::new(&python).args(["-c", "import numpy"]).output();
         match probe {
             Ok(o) if o.status.success() => Ok(VoxelReference { python, dir }),
@@ -51,12 +57,19 @@ impl VoxelReference {
             .with_context(|| format!("running {}", self.python.display()))?;
         if !o.status.success() {
             let stderr = String::from_utf8_lossy(&o.stderr);
-            bail!("the numpy reference failed: {}", stderr.trim().lines().last().unwrap_or("no message"));
+            bail!(
+                "the numpy reference failed: {}",
+                stderr.trim().lines().last().unwrap_or("no message")
+            );
         }
-        let stem = bin.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = bin
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let npy = out.join(format!("{stem}.bev.npy"));
         let file = std::fs::File::open(&npy).with_context(|| npy.display().to_string())?;
-        let array = ndarray::ArrayD::<f32>::read_npy(file).with_context(|| npy.display().to_string())?;
+        let array =
+            ndarray::ArrayD::<f32>::read_npy(file).with_context(|| npy.display().to_string())?;
         let _ = std::fs::remove_file(&npy);
         Ok(array.as_standard_layout().iter().copied().collect())
     }

@@ -97,12 +97,21 @@ fn voxel_cell(v: &VoxelReport) -> String {
 }
 
 fn map_cell(m: &MapReport) -> String {
-    format!("{} {:.1e} ({:.1e})", verdict(m.ok), m.max_abs_diff, m.max_rel_diff)
+    format!(
+        "{} {:.1e} ({:.1e})",
+        verdict(m.ok),
+        m.max_abs_diff,
+        m.max_rel_diff
+    )
 }
 
 fn detections_cell(d: &DetectionsReport) -> String {
     let ambiguous = d.ambiguous_ours + d.ambiguous_reference;
-    let ties = if ambiguous > 0 { format!(" ({ambiguous} ambiguous)") } else { String::new() };
+    let ties = if ambiguous > 0 {
+        format!(" ({ambiguous} ambiguous)")
+    } else {
+        String::new()
+    };
     format!(
         "{} {}={}{ties} {:.6} {:.1e} {:.1e}",
         verdict(d.ok),
@@ -117,7 +126,11 @@ fn detections_cell(d: &DetectionsReport) -> String {
 impl VerifyReport {
     pub fn to_table(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "{}: {} against {}; voxels against {}", self.model, self.ours, self.reference_runtime, self.voxel_reference);
+        let _ = writeln!(
+            s,
+            "{}: {} against {}; voxels against {}",
+            self.model, self.ours, self.reference_runtime, self.voxel_reference
+        );
         let _ = writeln!(
             s,
             "{:<12} {:<22} {:<20} {:<20} boxes (ours=ref, worst IoU, score Δ, centre Δ m)",
@@ -125,19 +138,39 @@ impl VerifyReport {
         );
         for f in &self.frames {
             let voxels = f.voxels.as_ref().map(voxel_cell).unwrap_or_default();
-            let (cls, reg) = f.network.as_ref().map(|n| (map_cell(&n.cls), map_cell(&n.reg))).unwrap_or_default();
-            let boxes = f.detections.as_ref().map(detections_cell).unwrap_or_default();
-            let _ = writeln!(s, "{:<12} {voxels:<22} {cls:<20} {reg:<20} {boxes}", f.frame);
+            let (cls, reg) = f
+                .network
+                .as_ref()
+                .map(|n| (map_cell(&n.cls), map_cell(&n.reg)))
+                .unwrap_or_default();
+            let boxes = f
+                .detections
+                .as_ref()
+                .map(detections_cell)
+                .unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "{:<12} {voxels:<22} {cls:<20} {reg:<20} {boxes}",
+                f.frame
+            );
             if let Some(n) = &f.network {
                 if !n.same_input {
-                    let _ = writeln!(s, "{:<12} FAIL the two runtimes were given different input tensors", "");
+                    let _ = writeln!(
+                        s,
+                        "{:<12} FAIL the two runtimes were given different input tensors",
+                        ""
+                    );
                 }
             }
             if let Some(e) = &f.error {
                 let _ = writeln!(s, "{:<12}   {e}", "");
             }
             for d in f.voxels.iter().flat_map(|v| &v.first_differences) {
-                let _ = writeln!(s, "{:<12}   cell c{} row {} col {}: ours {} reference {}", "", d.channel, d.row, d.col, d.ours, d.reference);
+                let _ = writeln!(
+                    s,
+                    "{:<12}   cell c{} row {} col {}: ours {} reference {}",
+                    "", d.channel, d.row, d.col, d.ours, d.reference
+                );
             }
         }
         let t = &self.tolerances;
@@ -150,12 +183,28 @@ impl VerifyReport {
             .frames
             .iter()
             .filter(|f| !f.failed_stages.is_empty())
-            .map(|f| format!("{} ({})", f.frame, f.failed_stages.iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")))
+            .map(|f| {
+                format!(
+                    "{} ({})",
+                    f.frame,
+                    f.failed_stages
+                        .iter()
+                        .map(|s| s.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })
             .collect();
         if failed.is_empty() {
             let _ = writeln!(s, "all {} frame(s) pass every stage", self.frames.len());
         } else {
-            let _ = writeln!(s, "{} of {} frame(s) fail: {}", failed.len(), self.frames.len(), failed.join("; "));
+            let _ = writeln!(
+                s,
+                "{} of {} frame(s) fail: {}",
+                failed.len(),
+                self.frames.len(),
+                failed.join("; ")
+            );
         }
         s
     }

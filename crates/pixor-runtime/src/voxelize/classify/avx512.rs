@@ -17,13 +17,28 @@ use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH
 #[target_feature(enable = "avx512f,popcnt")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;
-    let (x_min, y_min, z_min) = (_mm512_set1_ps(x_min), _mm512_set1_ps(y_min), _mm512_set1_ps(z_min));
+    let (x_min, y_min, z_min) = (
+        _mm512_set1_ps(x_min),
+        _mm512_set1_ps(y_min),
+        _mm512_set1_ps(z_min),
+    );
     let (res_xy, res_z) = (_mm512_set1_ps(grid.res_xy), _mm512_set1_ps(grid.res_z));
     // Exact: axis sizes are at most 2^16 cells (the config's limit), far below 2^24.
-    let (columns, rows, slices) = (_mm512_set1_ps(grid.columns as f32), _mm512_set1_ps(grid.rows as f32), _mm512_set1_ps(grid.slices as f32));
+    let (columns, rows, slices) = (
+        _mm512_set1_ps(grid.columns as f32),
+        _mm512_set1_ps(grid.rows as f32),
+        _mm512_set1_ps(grid.slices as f32),
+    );
     let width = _mm512_set1_epi32(grid.columns as i32);
-    let (below, above) = (_mm512_set1_epi32(grid.slices as i32), _mm512_set1_epi32(grid.slices as i32 + 1));
-    let keep_outside_height: u16 = if grid.out_of_range == OutOfRange::Channels { u16::MAX } else { 0 };
+    let (below, above) = (
+        _mm512_set1_epi32(grid.slices as i32),
+        _mm512_set1_epi32(grid.slices as i32 + 1),
+    );
+    let keep_outside_height: u16 = if grid.out_of_range == OutOfRange::Channels {
+        u16::MAX
+    } else {
+        0
+    };
     let zero = _mm512_setzero_ps();
     // Of two registers holding points 0-3 and 4-7: lanes 0-7 get their x (y), 8-15 their y (r).
     let pick_xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 1, 5, 9, 13, 17, 21, 25, 29);
@@ -45,19 +60,36 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
             _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(4 * PREFETCH_AHEAD + 16 * line).cast());
         }
         // SAFETY: a block is 16 points, 64 readable floats; the loads need no alignment.
-        let (v0, v1, v2, v3) = unsafe { (_mm512_loadu_ps(p), _mm512_loadu_ps(p.add(16)), _mm512_loadu_ps(p.add(32)), _mm512_loadu_ps(p.add(48))) };
-        let (xy_lo, zr_lo) = (_mm512_permutex2var_ps(v0, pick_xy, v1), _mm512_permutex2var_ps(v0, pick_zr, v1));
-        let (xy_hi, zr_hi) = (_mm512_permutex2var_ps(v2, pick_xy, v3), _mm512_permutex2var_ps(v2, pick_zr, v3));
+        let (v0, v1, v2, v3) = unsafe {
+            (
+                _mm512_loadu_ps(p),
+                _mm512_loadu_ps(p.add(16)),
+                _mm512_loadu_ps(p.add(32)),
+                _mm512_loadu_ps(p.add(48)),
+            )
+        };
+        let (xy_lo, zr_lo) = (
+            _mm512_permutex2var_ps(v0, pick_xy, v1),
+            _mm512_permutex2var_ps(v0, pick_zr, v1),
+        );
+        let (xy_hi, zr_hi) = (
+            _mm512_permutex2var_ps(v2, pick_xy, v3),
+            _mm512_permutex2var_ps(v2, pick_zr, v3),
+        );
         // The first two 128-bit lanes of each, then the last two.
         let x = _mm512_shuffle_f32x4::<0b01_00_01_00>(xy_lo, xy_hi);
         let y = _mm512_shuffle_f32x4::<0b11_10_11_10>(xy_lo, xy_hi);
         let z = _mm512_shuffle_f32x4::<0b01_00_01_00>(zr_lo, zr_hi);
         let r = _mm512_shuffle_f32x4::<0b11_10_11_10>(zr_lo, zr_hi);
         // v - v is 0 for a finite v and NaN otherwise; NaN propagates through the sum.
-        let nan_if_non_finite = _mm512_add_ps(_mm512_add_ps(_mm512_sub_ps(x, x), _mm512_sub_ps(y, y)), _mm512_add_ps(_mm512_sub_ps(z, z), _mm512_sub_ps(r, r)));
+        let nan_if_non_finite = _mm512_add_ps(
+            _mm512_add_ps(_mm512_sub_ps(x, x), _mm512_sub_ps(y, y)),
+            _mm512_add_ps(_mm512_sub_ps(z, z), _mm512_sub_ps(r, r)),
+        );
         let finite = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(nan_if_non_finite, zero);
         let tx = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(x, x_min), res_xy));
-        let in_x = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(tx, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tx, columns);
+        let in_x = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(tx, zero)
+            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tx, columns);
         if finite & in_x == 0 {
             // No lane within the grid's x range, so none kept: about half the blocks of a
             // sweep, whose points behind the sensor come in long runs.
@@ -67,13 +99,17 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         }
         let ty = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(y, y_min), res_xy));
         let tz = _mm512_roundscale_ps::<FLOOR>(_mm512_div_ps(_mm512_sub_ps(z, z_min), res_z));
-        let in_y = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(ty, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(ty, rows);
+        let in_y =
+            _mm512_cmp_ps_mask::<_CMP_GE_OQ>(ty, zero) & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(ty, rows);
         let in_grid = in_x & in_y;
         let z_low = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tz, zero);
         let z_high = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(tz, slices);
         let in_height = !(z_low | z_high);
         // Indices of lanes known to be in range; garbage (but never stored) otherwise.
-        let cell = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_cvttps_epi32(ty), width), _mm512_cvttps_epi32(tx));
+        let cell = _mm512_add_epi32(
+            _mm512_mullo_epi32(_mm512_cvttps_epi32(ty), width),
+            _mm512_cvttps_epi32(tx),
+        );
         let slot = _mm512_mask_blend_epi32(z_low, _mm512_cvttps_epi32(tz), below);
         let slot = _mm512_mask_blend_epi32(z_high, slot, above);
         let keep = finite & in_grid & (in_height | keep_outside_height);
@@ -102,9 +138,18 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
             // front is at most the number of points before this block, and the block's
             // 16 are within the chunk's at most CHUNK points.
             unsafe {
-                _mm512_storeu_si512(out.cells.as_mut_ptr().add(at).cast(), _mm512_maskz_compress_epi32(lanes, cell));
-                _mm512_storeu_si512(out.slots.as_mut_ptr().add(at).cast(), _mm512_maskz_compress_epi32(lanes, slot));
-                _mm512_storeu_ps(out.reflectances.as_mut_ptr().add(at), _mm512_maskz_compress_ps(lanes, r));
+                _mm512_storeu_si512(
+                    out.cells.as_mut_ptr().add(at).cast(),
+                    _mm512_maskz_compress_epi32(lanes, cell),
+                );
+                _mm512_storeu_si512(
+                    out.slots.as_mut_ptr().add(at).cast(),
+                    _mm512_maskz_compress_epi32(lanes, slot),
+                );
+                _mm512_storeu_ps(
+                    out.reflectances.as_mut_ptr().add(at),
+                    _mm512_maskz_compress_ps(lanes, r),
+                );
             }
             *front += lanes.count_ones() as usize;
         }

@@ -43,10 +43,21 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
     let (x_min, y_min, z_min) = (_mm_set1_ps(x_min), _mm_set1_ps(y_min), _mm_set1_ps(z_min));
     let (res_xy, res_z) = (_mm_set1_ps(grid.res_xy), _mm_set1_ps(grid.res_z));
     // Exact: axis sizes are at most 2^16 cells (the config's limit), far below 2^24.
-    let (columns, rows, slices) = (_mm_set1_ps(grid.columns as f32), _mm_set1_ps(grid.rows as f32), _mm_set1_ps(grid.slices as f32));
+    let (columns, rows, slices) = (
+        _mm_set1_ps(grid.columns as f32),
+        _mm_set1_ps(grid.rows as f32),
+        _mm_set1_ps(grid.slices as f32),
+    );
     let width = _mm_set1_epi32(grid.columns as i32);
-    let (below, above) = (_mm_set1_epi32(grid.slices as i32), _mm_set1_epi32(grid.slices as i32 + 1));
-    let keep_outside_height = if grid.out_of_range == OutOfRange::Channels { 0b1111 } else { 0 };
+    let (below, above) = (
+        _mm_set1_epi32(grid.slices as i32),
+        _mm_set1_epi32(grid.slices as i32 + 1),
+    );
+    let keep_outside_height = if grid.out_of_range == OutOfRange::Channels {
+        0b1111
+    } else {
+        0
+    };
     let zero = _mm_setzero_ps();
     let sign = _mm_set1_epi32(i32::MIN);
     let mut bounds = [_mm_setzero_si128(); MAX_BANDS];
@@ -66,7 +77,10 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         let (mut x, mut y, mut z, mut r) = (load(0), load(1), load(2), load(3));
         _MM_TRANSPOSE4_PS(&mut x, &mut y, &mut z, &mut r);
         // v - v is 0 for a finite v and NaN otherwise; NaN propagates through the sum.
-        let nan_if_non_finite = _mm_add_ps(_mm_add_ps(_mm_sub_ps(x, x), _mm_sub_ps(y, y)), _mm_add_ps(_mm_sub_ps(z, z), _mm_sub_ps(r, r)));
+        let nan_if_non_finite = _mm_add_ps(
+            _mm_add_ps(_mm_sub_ps(x, x), _mm_sub_ps(y, y)),
+            _mm_add_ps(_mm_sub_ps(z, z), _mm_sub_ps(r, r)),
+        );
         let finite = _mm_movemask_ps(_mm_cmpeq_ps(nan_if_non_finite, zero));
         let tx = _mm_floor_ps(_mm_div_ps(_mm_sub_ps(x, x_min), res_xy));
         let in_x = _mm_and_ps(_mm_cmpge_ps(tx, zero), _mm_cmplt_ps(tx, columns));
@@ -84,7 +98,10 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         let z_high = _mm_cmpge_ps(tz, slices);
         let in_height = !_mm_movemask_ps(_mm_or_ps(z_low, z_high)) & 0b1111;
         // Indices of lanes known to be in range; garbage (but harmless) otherwise.
-        let cell = _mm_add_epi32(_mm_mullo_epi32(_mm_cvttps_epi32(ty), width), _mm_cvttps_epi32(tx));
+        let cell = _mm_add_epi32(
+            _mm_mullo_epi32(_mm_cvttps_epi32(ty), width),
+            _mm_cvttps_epi32(tx),
+        );
         let slot = _mm_blendv_epi8(_mm_cvttps_epi32(tz), below, _mm_castps_si128(z_low));
         let slot = _mm_blendv_epi8(slot, above, _mm_castps_si128(z_high));
         let keep = finite & in_grid & (in_height | keep_outside_height);
@@ -96,21 +113,38 @@ pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
         }
         // Per lane, how many inner bounds its cell is at or past.
         let biased = _mm_xor_si128(cell, sign);
-        let band = inner.iter().fold(_mm_setzero_si128(), |band, &bound| _mm_add_epi32(band, _mm_add_epi32(_mm_cmpgt_epi32(bound, biased), _mm_set1_epi32(1))));
+        let band = inner.iter().fold(_mm_setzero_si128(), |band, &bound| {
+            _mm_add_epi32(
+                band,
+                _mm_add_epi32(_mm_cmpgt_epi32(bound, biased), _mm_set1_epi32(1)),
+            )
+        });
         let mut bands = [0u32; 4];
         // SAFETY: 16 writable bytes; the store needs no alignment.
         unsafe { _mm_storeu_si128(bands.as_mut_ptr().cast(), band) };
         let first_band = bands[keep.trailing_zeros() as usize];
-        let same_band = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(band, _mm_set1_epi32(first_band as i32))));
+        let same_band = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(
+            band,
+            _mm_set1_epi32(first_band as i32),
+        )));
         if same_band & keep == keep {
             let at = first_band as usize * CHUNK + fronts[first_band as usize];
             // SAFETY: 16 bytes of the table; 4 entries from `at` are within the band's
             // stretch, as its front is at most the number of points before this quad.
             unsafe {
                 let pack = _mm_loadu_si128(PACK[keep as usize].as_ptr().cast());
-                _mm_storeu_si128(out.cells.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(cell, pack));
-                _mm_storeu_si128(out.slots.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(slot, pack));
-                _mm_storeu_si128(out.reflectances.as_mut_ptr().add(at).cast(), _mm_shuffle_epi8(_mm_castps_si128(r), pack));
+                _mm_storeu_si128(
+                    out.cells.as_mut_ptr().add(at).cast(),
+                    _mm_shuffle_epi8(cell, pack),
+                );
+                _mm_storeu_si128(
+                    out.slots.as_mut_ptr().add(at).cast(),
+                    _mm_shuffle_epi8(slot, pack),
+                );
+                _mm_storeu_si128(
+                    out.reflectances.as_mut_ptr().add(at).cast(),
+                    _mm_shuffle_epi8(_mm_castps_si128(r), pack),
+                );
             }
             fronts[first_band as usize] += keep.count_ones() as usize;
         } else {

@@ -4,7 +4,11 @@ use super::super::classify::ChunkKept;
 use super::{Accumulator, ColumnSet, Entry};
 
 /// Per band: its index, its first cell, its slice of the per-cell `scratch`, its set.
-pub(super) fn split_by<'a, T>(scratch: &'a mut [T], bounds: &[u32], sets: &'a mut [ColumnSet]) -> Vec<(usize, u32, &'a mut [T], &'a mut ColumnSet)> {
+pub(super) fn split_by<'a, T>(
+    scratch: &'a mut [T],
+    bounds: &[u32],
+    sets: &'a mut [ColumnSet],
+) -> Vec<(usize, u32, &'a mut [T], &'a mut ColumnSet)> {
     let mut rest = &mut scratch[..bounds[bounds.len() - 1] as usize];
     let mut jobs = Vec::with_capacity(sets.len());
     for (band, (bound, set)) in bounds.windows(2).zip(sets).enumerate() {
@@ -18,12 +22,20 @@ pub(super) fn split_by<'a, T>(scratch: &'a mut [T], bounds: &[u32], sets: &'a mu
 /// One band's columns through the per-cell accumulators: its kept points (cells in
 /// `first..first + scratch.len()`), chunk after chunk in file order. `scratch` is zero on
 /// entry and on return; `set` has room for a column per kept point, `new_cells` one more.
-pub(super) fn accumulate_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, first: u32, scratch: &mut [Accumulator], set: &mut ColumnSet, count_shift: u32) {
+pub(super) fn accumulate_band<'a>(
+    band: impl Iterator<Item = ChunkKept<'a>>,
+    first: u32,
+    scratch: &mut [Accumulator],
+    set: &mut ColumnSet,
+    count_shift: u32,
+) {
     let one = 1u64 << count_shift;
     let new_cells = &mut set.new_cells;
     let mut next = 0usize;
     for chunk in band {
-        for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
+        for ((&cell, &slot), &reflectance) in
+            chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances)
+        {
             let column = &mut scratch[(cell - first) as usize];
             let word = column.flags_and_count;
             // Written whatever the cell; only a cell seen for the first time moves on.
@@ -35,7 +47,12 @@ pub(super) fn accumulate_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, fir
     }
     for (entry, &cell) in set.entries.iter_mut().zip(&new_cells[..next]) {
         let column = std::mem::take(&mut scratch[(cell - first) as usize]);
-        *entry = Entry { sum: column.sum, mask: column.flags_and_count & (one - 1), count: (column.flags_and_count >> count_shift) as u32, cell };
+        *entry = Entry {
+            sum: column.sum,
+            mask: column.flags_and_count & (one - 1),
+            count: (column.flags_and_count >> count_shift) as u32,
+            cell,
+        };
     }
     set.len = next;
 }
@@ -44,14 +61,27 @@ pub(super) fn accumulate_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, fir
 /// `first..first + table.len()`), chunk after chunk in file order. `table` is the band's
 /// slice of the table, zero on entry and on return; `set` has room for a column per
 /// kept point.
-pub(super) fn gather_band<'a>(band: impl Iterator<Item = ChunkKept<'a>>, first: u32, table: &mut [u32], set: &mut ColumnSet, words: usize) {
+pub(super) fn gather_band<'a>(
+    band: impl Iterator<Item = ChunkKept<'a>>,
+    first: u32,
+    table: &mut [u32],
+    set: &mut ColumnSet,
+    words: usize,
+) {
     let mut next = 0usize;
     let entries = &mut set.entries;
     for chunk in band {
-        for ((&cell, &slot), &reflectance) in chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances) {
+        for ((&cell, &slot), &reflectance) in
+            chunk.cells.iter().zip(chunk.slots).zip(chunk.reflectances)
+        {
             let entry = &mut table[(cell - first) as usize];
             if *entry == 0 {
-                entries[next] = Entry { sum: 0.0, mask: 0, count: 0, cell };
+                entries[next] = Entry {
+                    sum: 0.0,
+                    mask: 0,
+                    count: 0,
+                    cell,
+                };
                 if words > 1 {
                     set.masks[next * words..(next + 1) * words].fill(0);
                 }
