@@ -9,10 +9,10 @@ use pixor_config::DetectorConfig;
 use pixor_geometry::BevBox;
 use tract_onnx::prelude::*;
 
-use crate::backend::{Backend, Runner};
-use crate::decode::{Candidate, Decoder};
-use crate::network::NetworkOutput;
-use crate::voxelize::{VoxelStats, Voxelizer};
+use crate::backends::tract::NetworkOutput;
+use crate::backends::{Backend, Runner};
+use crate::pipeline::decode::{Candidate, Decoder};
+use crate::pipeline::voxelize::{VoxelStats, Voxelizer};
 use crate::RuntimeError;
 
 /// One detected car in the LiDAR frame: centre (m), yaw (rad, counter-clockwise from
@@ -95,7 +95,7 @@ pub struct Detector {
 
 impl Detector {
     pub fn load(path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
-        let bytes = crate::model::read_bytes(path)?;
+        let bytes = crate::graph::model::read_bytes(path)?;
         Self::from_bytes(&bytes, path, options)
     }
 
@@ -107,7 +107,7 @@ impl Detector {
     ) -> Result<Self, RuntimeError> {
         // Before the model: a mistyped kernel override is the caller's error, not the file's.
         crate::environment::check()?;
-        let (config, proto) = crate::model::check_bytes(bytes, path)?;
+        let (config, proto) = crate::graph::model::check_bytes(bytes, path)?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
         for (name, v) in [
@@ -208,7 +208,7 @@ impl Detector {
         } else {
             self.bev
                 .as_ref()
-                .map(|t| Cow::Borrowed(crate::network::plain_f32(t)))
+                .map(|t| Cow::Borrowed(crate::backends::tract::plain_f32(t)))
         }
     }
 

@@ -9,7 +9,7 @@
 //! default path under the name of another. An empty value counts as unset.
 //!
 //! [`Detector`]: crate::Detector
-//! [`Voxelizer`]: crate::voxelize::Voxelizer
+//! [`Voxelizer`]: crate::pipeline::voxelize::Voxelizer
 
 use std::ffi::OsString;
 

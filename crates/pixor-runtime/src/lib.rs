@@ -18,27 +18,22 @@
 //! This crate knows nothing of the builder: a deployment ships the runtime and a
 //! `.onnx` file, nothing else.
 
-pub mod backend;
-pub mod decode;
+pub mod backends;
 pub mod detector;
-mod direct_conv;
-mod direct_deconv;
-pub mod encode;
 pub mod environment;
-mod fused_conv;
-mod fused_deconv;
-pub mod model;
-pub mod network;
-mod onnx_graph;
-#[cfg(feature = "ort")]
-pub mod onnxruntime;
-mod output_map;
-pub mod sparse_stem;
-pub mod voxelize;
+pub mod graph;
+mod kernels;
+pub mod pipeline;
 
-pub use backend::Backend;
+#[cfg(feature = "ort")]
+pub use backends::onnxruntime;
+pub use backends::tract as network;
+pub use graph::{model, sparse_stem};
+pub use pipeline::{decode, encode, voxelize};
+
+pub use backends::tract::NetworkOutput;
+pub use backends::Backend;
 pub use detector::{Detection, Detector, DetectorOptions, FrameResult, StageTimings};
-pub use network::NetworkOutput;
 pub use pixor_config::DetectorConfig;
 
 #[derive(Debug, thiserror::Error)]

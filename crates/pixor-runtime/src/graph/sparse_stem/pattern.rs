@@ -3,11 +3,11 @@
 
 use tract_onnx::pb;
 
-use crate::onnx_graph::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
+use crate::graph::onnx::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
 
 /// One `Conv 3×3 (stride 1, pad 1) → [BatchNormalization] → Relu` unit, folded.
 #[derive(Debug, Clone)]
-pub(super) struct StemLayer {
+pub(crate) struct StemLayer {
     pub in_channels: usize,
     pub out_channels: usize,
     /// Tap-major for the inner loop over output channels: `[ky * 3 + kx][c_in][c_out]`.
@@ -55,7 +55,7 @@ fn unit(graph: &pb::GraphProto, input: &str, in_channels: usize) -> Option<StemL
 }
 
 /// The graph's first one or two units on its input (`in_channels` channels).
-pub(super) fn find(proto: &pb::ModelProto, in_channels: usize) -> Option<Vec<StemLayer>> {
+pub(crate) fn find(proto: &pb::ModelProto, in_channels: usize) -> Option<Vec<StemLayer>> {
     let graph = proto.graph.as_ref()?;
     let first = unit(graph, &graph.input.first()?.name, in_channels)?;
     let second = unit(graph, &first.output, first.out_channels);

@@ -14,11 +14,11 @@
 //! interleaved when stored.
 //!
 //! [`DirectDeconv::new`] packs the weights once; [`DirectDeconv::run`] splits output rows
-//! among the caller's threads. Only on CPUs where [`crate::direct_conv`] runs.
+//! among the caller's threads. Only on CPUs where [`crate::kernels::direct_conv`] runs.
 
 use std::ops::Range;
 
-use crate::direct_conv::{for_each_piece, lanes_within, row_pieces, same_bits, Grids};
+use crate::kernels::direct_conv::{for_each_piece, lanes_within, row_pieces, same_bits, Grids};
 
 /// Output channels per tile.
 const CHANNELS: usize = 4;
@@ -110,7 +110,7 @@ impl DirectDeconv {
     /// Computes the whole output of an input of `in_channels × rows × columns` on
     /// `threads` threads of the current rayon pool. Panics if a slice's length disagrees,
     /// the input is empty, or the CPU lacks AVX-512 (callers check
-    /// [`crate::direct_conv::available`]).
+    /// [`crate::kernels::direct_conv::available`]).
     pub fn run(&self, input: (usize, usize), x: &[f32], out: &mut [f32], threads: usize) {
         let (out_rows, out_columns) = self.output_grid(input);
         assert!(
@@ -131,7 +131,7 @@ impl DirectDeconv {
             "direct deconv: an empty input {input:?}"
         );
         assert!(
-            crate::direct_conv::cpu_has_avx512(),
+            crate::kernels::direct_conv::cpu_has_avx512(),
             "direct deconv needs AVX-512"
         );
         let pieces = row_pieces(out_rows, threads);

@@ -9,11 +9,11 @@
 //! (fused or not, summed in another order), within the tolerances `pixor verify` checks
 //! the stem with.
 
-use super::pattern::StemLayer;
+use crate::graph::sparse_stem::pattern::StemLayer;
 
 /// Which multiply-accumulate a stem runs, chosen once when it is built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Path {
+pub(crate) enum Path {
     Portable,
     #[cfg(target_arch = "x86_64")]
     Avx512,
@@ -27,7 +27,7 @@ impl Path {
             let widths_suit = layers
                 .iter()
                 .all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
-            if widths_suit && crate::direct_conv::available() {
+            if widths_suit && crate::kernels::direct_conv::available() {
                 return Path::Avx512;
             }
         }
@@ -220,7 +220,7 @@ mod tests {
             Path::Portable
         );
         #[cfg(target_arch = "x86_64")]
-        if crate::direct_conv::available() {
+        if crate::kernels::direct_conv::available() {
             assert_eq!(
                 Path::for_layers(&[layer(38, 32), layer(32, 32)]),
                 Path::Avx512

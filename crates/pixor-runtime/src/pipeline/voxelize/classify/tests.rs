@@ -3,7 +3,7 @@
 use pixor_config::OutOfRange;
 
 use super::*;
-use crate::voxelize::grid::PointCode;
+use crate::pipeline::voxelize::grid::PointCode;
 
 /// 32 × 32 cells of 0.1 m with KITTI's 35 height slices.
 fn grid(out_of_range: OutOfRange) -> Grid {

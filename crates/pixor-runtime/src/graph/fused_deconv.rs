@@ -1,10 +1,10 @@
 //! The FPN's upsampling (`ConvTranspose` 3×3, stride 2, padding 1) run by the runtime's own kernel.
 //!
 //! tract lowers a transposed convolution to a matrix product into a column buffer and a
-//! single-threaded scatter (`DeconvSum`); [`crate::direct_deconv`] computes each output
+//! single-threaded scatter (`DeconvSum`); [`crate::kernels::direct_deconv`] computes each output
 //! pixel from the taps its parity takes, in parallel. At load time [`find`] reads those
 //! nodes in the exported graph and [`splice`] replaces them in tract's typed model, as
-//! [`crate::fused_conv`] does for the convolution units; the ONNX file is untouched and
+//! [`crate::graph::fused_conv`] does for the convolution units; the ONNX file is untouched and
 //! `pixor verify` checks the result against onnxruntime running the whole graph.
 
 use std::sync::Arc;
@@ -14,9 +14,9 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
-use crate::direct_conv;
-use crate::direct_deconv::DirectDeconv;
-use crate::onnx_graph::{attr, float_tensor, ints};
+use crate::graph::onnx::{attr, float_tensor, ints};
+use crate::kernels::direct_conv;
+use crate::kernels::direct_deconv::DirectDeconv;
 
 /// One `ConvTranspose` of the graph the kernel takes.
 #[derive(Debug, Clone)]
@@ -125,7 +125,7 @@ fn splice_one(model: &mut TypedModel, unit: &DeconvUnit) -> TractResult<bool> {
         unit.op.clone(),
         &[tapped],
     )?;
-    crate::fused_conv::shunt_if_same(model, patch, wired[0], output)
+    crate::graph::fused_conv::shunt_if_same(model, patch, wired[0], output)
 }
 
 impl Op for FusedDeconv {
@@ -231,13 +231,13 @@ mod tests {
         // Both replaced in tract's model (a splice that silently fell back to tract,
         // say after tract renamed its outlets, would leave the numerical tests passing).
         let path = golden_path();
-        let config = crate::model::read_config(&proto, &path).unwrap();
-        let replaced = crate::model::Replacements {
+        let config = crate::graph::model::read_config(&proto, &path).unwrap();
+        let replaced = crate::graph::model::Replacements {
             convs: Vec::new(),
             deconvs: units,
         };
         let (_, spliced) =
-            crate::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
+            crate::graph::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
         assert_eq!(spliced, 2);
     }
 

@@ -1,14 +1,18 @@
 //! Which runtime computes the network: tract always, onnxruntime with the `ort` feature.
 
+#[cfg(feature = "ort")]
+pub mod onnxruntime;
+pub mod tract;
+
 use std::path::{Path, PathBuf};
 
 use pixor_config::DetectorConfig;
 use tract_onnx::pb;
 use tract_onnx::prelude::Tensor;
 
-use crate::network::{Network, NetworkOutput};
-use crate::sparse_stem::SparseStem;
-use crate::voxelize::VoxelColumns;
+use crate::backends::tract::{Network, NetworkOutput};
+use crate::graph::sparse_stem::SparseStem;
+use crate::pipeline::voxelize::VoxelColumns;
 use crate::RuntimeError;
 
 /// The runtime a [`crate::Detector`] runs its network on.
@@ -41,7 +45,7 @@ pub(crate) enum Runner {
         fused_conv_units: usize,
     },
     #[cfg(feature = "ort")]
-    Onnxruntime(crate::onnxruntime::OrtNetwork),
+    Onnxruntime(crate::backends::onnxruntime::OrtNetwork),
 }
 
 impl Runner {
@@ -62,12 +66,12 @@ impl Runner {
                 };
                 let start = stem.as_ref().map(|s| (s.output_name(), s.output_shape()));
                 let replaced = if plain_graph {
-                    crate::model::Replacements::default()
+                    crate::graph::model::Replacements::default()
                 } else {
-                    crate::model::Replacements::find(model.0)
+                    crate::graph::model::Replacements::find(model.0)
                 };
                 let (plan, fused_conv_units) =
-                    crate::model::tract_plan(model.0, config, path, start, &replaced)?;
+                    crate::graph::model::tract_plan(model.0, config, path, start, &replaced)?;
                 let network = Network::new(plan, threads);
                 let stem = match stem {
                     Some(mut stem) => {
@@ -87,8 +91,8 @@ impl Runner {
             }
             #[cfg(feature = "ort")]
             Backend::Onnxruntime { library } => {
-                let library = crate::onnxruntime::library_path(library.as_deref())?;
-                let network = crate::onnxruntime::OrtNetwork::new(
+                let library = crate::backends::onnxruntime::library_path(library.as_deref())?;
+                let network = crate::backends::onnxruntime::OrtNetwork::new(
                     model.1,
                     &config.input_shape,
                     threads,
@@ -157,7 +161,7 @@ impl Runner {
             )),
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(network) => {
-                let output = network.run(crate::network::plain_f32(&input))?;
+                let output = network.run(crate::backends::tract::plain_f32(&input))?;
                 Ok((input, output))
             }
         }

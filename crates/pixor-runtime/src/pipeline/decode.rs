@@ -2,7 +2,7 @@
 
 use pixor_config::{DetectorConfig, REG_CHANNELS};
 
-use crate::output_map::OutputMap;
+use crate::pipeline::output_map::OutputMap;
 use pixor_geometry::BevBox;
 
 /// A box read off one output cell.

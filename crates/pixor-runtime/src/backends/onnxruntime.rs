@@ -12,7 +12,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::session::Session;
 use ort::value::TensorRef;
 
-use crate::network::NetworkOutput;
+use crate::backends::tract::NetworkOutput;
 use crate::RuntimeError;
 
 /// The environment variable that names the onnxruntime library when the caller does not.

@@ -1,7 +1,7 @@
-//! Encoding ground-truth boxes as regression targets: the inverse of [`crate::decode`].
+//! Encoding ground-truth boxes as regression targets: the inverse of [`crate::pipeline::decode`].
 //!
 //! Training needs, for an output cell and the box it should predict, the six values the
-//! network must emit there so that [`Decoder::decode_cell`](crate::decode::Decoder::decode_cell)
+//! network must emit there so that [`Decoder::decode_cell`](crate::pipeline::decode::Decoder::decode_cell)
 //! gives that box back: `cos θ, sin θ, dx, dy, log w, log l`, each normalized as
 //! `(v − target_mean) / target_std`. `(dx, dy)` is the box centre minus the cell's
 //! reference point: its centre or its lower corner, as the config's
@@ -12,7 +12,7 @@
 //! round trip is exact up to that last rounding (well under a micrometre and a
 //! microradian for KITTI-sized boxes and normalizations).
 
-use crate::output_map::OutputMap;
+use crate::pipeline::output_map::OutputMap;
 use pixor_config::{DetectorConfig, REG_CHANNELS};
 use pixor_geometry::BevBox;
 
@@ -32,7 +32,7 @@ pub enum EncodeError {
 }
 
 /// The encoding constants of a model: the same output map (cell reference points and
-/// normalization) that [`crate::decode::Decoder`] reads, computed once from the config.
+/// normalization) that [`crate::pipeline::decode::Decoder`] reads, computed once from the config.
 #[derive(Debug, Clone)]
 pub struct Encoder {
     map: OutputMap,
@@ -52,7 +52,7 @@ impl Encoder {
         (self.map.height, self.map.width)
     }
 
-    /// The cell index [`Decoder::decode_cell`](crate::decode::Decoder::decode_cell)
+    /// The cell index [`Decoder::decode_cell`](crate::pipeline::decode::Decoder::decode_cell)
     /// takes for (row, col): row × width + column.
     pub fn cell_index(&self, row: usize, col: usize) -> usize {
         row * self.map.width + col
@@ -151,7 +151,7 @@ mod tests {
 
     /// The decoder tests' 2 × 3 map of 0.4 m cells over x ∈ [0, 1.2), y ∈ [−0.4, 0.4).
     fn config(anchor: CellAnchor) -> DetectorConfig {
-        crate::decode::tiny_test_config(anchor)
+        crate::pipeline::decode::tiny_test_config(anchor)
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! dimensions; on PIXOR's bottleneck blocks (24 to 96 input channels) it reached about 8
 //! GFLOP/s for the 1×1s and 20–50 for the 3×3s here, with a single-threaded `Pad` before
 //! each 3×3. A [`FusedConv`] node computes `relu(conv(x, W) + b [+ residual])` for a whole
-//! unit: on AVX-512 CPUs with [`crate::direct_conv`] (both kernel sizes, stride 1 or 2);
+//! unit: on AVX-512 CPUs with [`crate::kernels::direct_conv`] (both kernel sizes, stride 1 or 2);
 //! without AVX-512 only the 1×1s, with `matrixmultiply`'s sgemm straight into the output,
 //! one block of pixels at a time (one output row at stride 2), bias, residual and ReLU
 //! applied while the block is in cache, the 3×3s left to tract. Work is split among
@@ -21,8 +21,8 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
-use crate::direct_conv::{self, ConvGeometry, DirectConv};
-use crate::onnx_graph::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
+use crate::graph::onnx::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
+use crate::kernels::direct_conv::{self, ConvGeometry, DirectConv};
 
 /// Pixels per sgemm call: the block of output (channels × pixels) stays in L2 for the
 /// epilogue.

@@ -14,17 +14,16 @@
 //! The exported ONNX is untouched: this is derived from it at load time, and `pixor
 //! verify` checks the result against onnxruntime running the whole graph.
 
-mod accumulate;
 mod activity;
-mod pattern;
+pub(crate) mod pattern;
 
 use pixor_config::DetectorConfig;
 use rayon::prelude::*;
 use tract_onnx::pb;
 
-use crate::voxelize::VoxelColumns;
+use crate::pipeline::voxelize::VoxelColumns;
 
-use accumulate::Path;
+use crate::kernels::stem_accumulate::Path;
 use activity::Activity;
 use pattern::StemLayer;
 

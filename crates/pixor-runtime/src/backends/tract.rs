@@ -5,7 +5,7 @@ use std::sync::Arc;
 use tract_linalg::multithread::{multithread_tract_scope, Executor};
 use tract_onnx::prelude::*;
 
-use crate::model::Plan;
+use crate::graph::model::Plan;
 use crate::RuntimeError;
 
 /// The network's two maps for one frame, NCHW float32, whichever runtime computed them.

@@ -169,16 +169,16 @@ pub fn check_bytes(
 /// The parts of a graph the runtime's own nodes compute inside tract's plan.
 #[derive(Debug, Default)]
 pub(crate) struct Replacements {
-    pub convs: Vec<crate::fused_conv::ConvUnit>,
-    pub deconvs: Vec<crate::fused_deconv::DeconvUnit>,
+    pub convs: Vec<crate::graph::fused_conv::ConvUnit>,
+    pub deconvs: Vec<crate::graph::fused_deconv::DeconvUnit>,
 }
 
 impl Replacements {
     /// Every convolution unit and transposed convolution of `proto` the runtime's kernels take.
     pub(crate) fn find(proto: &pb::ModelProto) -> Self {
         Replacements {
-            convs: crate::fused_conv::find(proto),
-            deconvs: crate::fused_deconv::find(proto),
+            convs: crate::graph::fused_conv::find(proto),
+            deconvs: crate::graph::fused_deconv::find(proto),
         }
     }
 }
@@ -207,8 +207,8 @@ pub(crate) fn tract_plan(
         };
         model.set_input_fact(0, f32::fact(shape).into())?;
         let mut model = model.into_typed()?;
-        let spliced = crate::fused_conv::splice(&mut model, &replaced.convs)?
-            + crate::fused_deconv::splice(&mut model, &replaced.deconvs)?;
+        let spliced = crate::graph::fused_conv::splice(&mut model, &replaced.convs)?
+            + crate::graph::fused_deconv::splice(&mut model, &replaced.deconvs)?;
         Ok((model.into_optimized()?.into_runnable()?, spliced))
     })()
     .map_err(|e| model_error(path, format!("tract cannot load it: {e:#}")))

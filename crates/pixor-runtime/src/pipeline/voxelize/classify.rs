@@ -278,7 +278,7 @@ fn avx512_path_runs_here() -> bool {
 /// The fastest path this CPU has, at most the one `PIXOR_VOXELIZE_SIMD` names
 /// (`sse4.1`, or `none` for the portable path), which lets a machine with AVX-512 run
 /// and measure what other CPUs run. Decided once a process. A value the variable does
-/// not take counts as unset here ([`crate::voxelize::Voxelizer::new`] and the
+/// not take counts as unset here ([`crate::pipeline::voxelize::Voxelizer::new`] and the
 /// [`crate::Detector`] refuse it before any frame).
 fn best_path() -> Path {
     static BEST: std::sync::OnceLock<Path> = std::sync::OnceLock::new();

@@ -1,7 +1,7 @@
 //! The AVX-512 transposed convolution against a scatter loop over ONNX's definition.
 
 use super::*;
-use crate::direct_conv::tests::pseudo_random;
+use crate::kernels::direct_conv::tests::pseudo_random;
 
 /// Summation order differs from the loop's: the error bound is relative to the sum of
 /// the absolute terms.
@@ -70,7 +70,7 @@ fn check(
     padding: [usize; 2],
     threads: usize,
 ) {
-    if !crate::direct_conv::cpu_has_avx512() {
+    if !crate::kernels::direct_conv::cpu_has_avx512() {
         eprintln!("skipped: no AVX-512 on this CPU");
         return;
     }
