@@ -10,6 +10,8 @@ impl Graph {
     /// in [0.5, 1.5), but in [0.1, 0.3) on a BN that ends a residual branch (feeds an
     /// Add), as zero-init-residual schemes do, so the untrained net's activations stay
     /// of order one instead of doubling in variance at each residual unit.
+    ///
+    /// Each BatchNorm scans every node for its readers.
     pub fn randomize_batch_norms(&mut self, seed: u64) {
         for id in 0..self.nodes.len() {
             if !matches!(self.nodes[id].op, Op::BatchNorm { .. }) {

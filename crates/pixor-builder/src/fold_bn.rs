@@ -8,6 +8,10 @@ use crate::BuildError;
 /// w' = w·γ/√(σ²+ε) per output channel, b' = (b − μ)·γ/√(σ²+ε) + β.
 /// The folded Conv keeps the Conv's name; the BatchNorm node disappears. Returns
 /// how many were folded. Arithmetic in f64, so the only error is the final rounding.
+///
+/// Refuses ([`BuildError::Shape`]) a pair whose parameters are missing, and what
+/// [`Graph::infer_all`] refuses after folding; an error may leave the pairs before it
+/// folded. Each BatchNorm found scans every node for its Conv's readers.
 pub fn fold_batch_norms(graph: &mut Graph) -> Result<usize, BuildError> {
     let mut folded = 0;
     let mut id = 0;

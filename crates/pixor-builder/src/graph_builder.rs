@@ -14,6 +14,9 @@ pub const MAX_PARAMETER_VALUES: usize = 1 << 28;
 /// The most nodes a built network may have (the paper's has 136): a cap on build time.
 pub const MAX_NODES: usize = 1 << 16;
 
+/// Builds a [`Graph`] node by node, each after its inputs: it creates and initializes
+/// each node's parameters, infers its shape, and caps the network's size
+/// ([`MAX_NODES`], [`MAX_PARAMETER_VALUES`]).
 pub struct GraphBuilder {
     graph: Graph,
     seed: u64,
@@ -23,6 +26,8 @@ pub struct GraphBuilder {
 }
 
 impl GraphBuilder {
+    /// An empty builder; each parameter's initial values depend only on `seed` and the
+    /// parameter's name.
     pub fn new(seed: u64) -> Self {
         GraphBuilder {
             graph: Graph::default(),
@@ -32,10 +37,13 @@ impl GraphBuilder {
         }
     }
 
+    /// The output shape of node `id`. Panics if `id` is not a node of this builder.
     pub fn shape(&self, id: NodeId) -> Shape {
         self.graph.nodes[id].shape
     }
 
+    /// Adds a network input named `name` of shape `shape`. Unchecked, unlike
+    /// [`Self::add`]: neither the name nor the node count is tested, as inputs come first.
     pub fn input(&mut self, name: &str, shape: Shape) -> NodeId {
         self.names.insert(name.into());
         self.graph.nodes.push(Node {
@@ -51,6 +59,12 @@ impl GraphBuilder {
     /// Kaiming-normal, biases zero, BatchNorm the identity (weight 1, bias 0, mean 0,
     /// var 1). Architectures may adjust a layer's start afterwards (the residual
     /// branches' last BN starts at zero, the score head at the focal-loss prior).
+    ///
+    /// Refuses ([`BuildError::Shape`], naming the node) a name already taken, a node
+    /// past [`MAX_NODES`], parameters that take the network past
+    /// [`MAX_PARAMETER_VALUES`], and what [`infer_shape`] refuses. A refused node's
+    /// parameters may already be in the graph: a builder that refused is to be dropped.
+    /// Panics if an input id is not a node of this builder.
     pub fn add(&mut self, name: &str, op: Op, inputs: &[NodeId]) -> Result<NodeId, BuildError> {
         let refuse = |detail: String| BuildError::Shape {
             node: name.into(),
@@ -99,7 +113,7 @@ impl GraphBuilder {
         Ok(self.graph.nodes.len() - 1)
     }
 
-    /// A square convolution with symmetric padding `pad`.
+    /// A square convolution with symmetric padding `pad`; refuses as [`Self::add`].
     // The arguments are the ones a Conv2d reads as; a struct would only rename them.
     #[allow(clippy::too_many_arguments)]
     pub fn conv(
@@ -122,6 +136,7 @@ impl GraphBuilder {
         self.add(name, op, &[x])
     }
 
+    /// A BatchNorm with PyTorch's epsilon ([`BN_EPSILON`]); refuses as [`Self::add`].
     pub fn batch_norm(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
         self.add(
             name,
@@ -132,16 +147,20 @@ impl GraphBuilder {
         )
     }
 
+    /// A ReLU; refuses as [`Self::add`].
     pub fn relu(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
         self.add(name, Op::Relu, &[x])
     }
 
+    /// The element-wise sum `a + b` ([`Op::Add`]); refuses as [`Self::add`], operands of
+    /// different shapes included.
     pub fn sum(&mut self, name: &str, a: NodeId, b: NodeId) -> Result<NodeId, BuildError> {
         self.add(name, Op::Add, &[a, b])
     }
 
     /// A 2×2 stride-2 max pool; an odd side is padded at its end so that no input row
-    /// is lost (what PyTorch calls `ceil_mode`, written with explicit pads).
+    /// is lost (what PyTorch calls `ceil_mode`, written with explicit pads). Refuses as
+    /// [`Self::add`].
     pub fn max_pool2(&mut self, name: &str, x: NodeId) -> Result<NodeId, BuildError> {
         let s = self.shape(x);
         let pads = [0, 0, s[2] % 2, s[3] % 2];
@@ -161,6 +180,9 @@ impl GraphBuilder {
     /// Padding is chosen as PyTorch's `padding = kernel / 2` with `output_padding`
     /// where that reaches the target; otherwise the end padding is adjusted (ONNX
     /// allows asymmetric pads). Pads and output_padding are always written explicitly.
+    ///
+    /// Refuses ([`BuildError::Shape`]) a target that no such padding reaches, and what
+    /// [`Self::add`] refuses.
     pub fn conv_transpose_to(
         &mut self,
         name: &str,
@@ -216,14 +238,20 @@ impl GraphBuilder {
         Ok(id)
     }
 
+    /// Declares node `node` the network output `name`. Unchecked: `node` must be a node
+    /// of this builder and not yet an output, and `name` no other tensor's name, or the
+    /// ONNX model written from the graph is invalid.
     pub fn output(&mut self, name: &str, node: NodeId) {
         self.graph.outputs.push((name.into(), node));
     }
 
+    /// The graph built so far.
     pub fn finish(self) -> Graph {
         self.graph
     }
 
+    /// The parameters created so far, for architectures to adjust a layer's start (see
+    /// [`Self::add`]).
     pub fn params_mut(&mut self) -> &mut crate::params::Params {
         &mut self.graph.params
     }

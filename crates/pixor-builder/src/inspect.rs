@@ -8,31 +8,48 @@ use serde::Serialize;
 use crate::ir::{Graph, Op, Shape};
 use crate::onnx_write::tensor_name;
 
+/// One row of the per-layer report: a node other than an input.
 #[derive(Debug, Clone, Serialize)]
 pub struct LayerSummary {
+    /// The node's name.
     pub name: String,
+    /// The ONNX operator it is written as.
     pub op: &'static str,
+    /// The name of the tensor it produces: a graph output's name where it is one.
     pub output: String,
+    /// Its output shape.
     pub shape: Shape,
+    /// Its trainable parameter values, BatchNorm running statistics excluded.
     pub parameters: usize,
+    /// Its multiply-accumulates per forward pass ([`Graph::node_macs`]).
     pub macs: u64,
 }
 
+/// Everything `pixor inspect` reports, as text ([`Self::to_text`]) or as JSON.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelSummary {
+    /// The profile the model was built from.
     pub profile: String,
+    /// The first input's (name, shape); an empty name and a zero shape if there is none.
     pub input: (String, Shape),
+    /// Each output's (name, shape).
     pub outputs: Vec<(String, Shape)>,
+    /// Every node but the inputs, in graph order.
     pub layers: Vec<LayerSummary>,
+    /// How many nodes of each ONNX operator, inputs excluded.
     pub op_counts: BTreeMap<&'static str, usize>,
     /// Trainable parameters (BatchNorm running statistics excluded), as PyTorch counts them.
     pub parameters: usize,
     /// Every stored value, running statistics included.
     pub stored_values: usize,
+    /// Multiply-accumulates of one forward pass ([`Graph::macs`]); saturating.
     pub macs: u64,
+    /// The model's configuration.
     pub config: DetectorConfig,
 }
 
+/// The report on `graph` and its `config`. Infallible on a built or read graph; one
+/// whose node ids point past its nodes panics.
 pub fn summarize(graph: &Graph, config: &DetectorConfig) -> ModelSummary {
     let input = graph
         .nodes
@@ -95,7 +112,7 @@ fn group_digits(n: u64) -> String {
 }
 
 impl ModelSummary {
-    /// The human-readable report.
+    /// The human-readable report; `with_layers` appends the per-layer table.
     pub fn to_text(&self, with_layers: bool) -> String {
         use std::fmt::Write;
         let mut s = String::new();

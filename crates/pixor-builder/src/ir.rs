@@ -6,49 +6,76 @@ use crate::BuildError;
 /// A 4-D activation shape, NCHW (batch is always 1 in PIXOR).
 pub type Shape = [usize; 4];
 
+/// Index of a node in [`Graph::nodes`].
 pub type NodeId = usize;
 
+/// A 2-D convolution (ONNX `Conv`, one group, no dilation); the input channels are
+/// the input's.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Conv {
+    /// Output channels: dim 0 of the weight.
     pub out_channels: usize,
+    /// Kernel size, (height, width).
     pub kernel: [usize; 2],
+    /// Stride, (height, width).
     pub stride: [usize; 2],
     /// ONNX order: [top, left, bottom, right].
     pub pads: [usize; 4],
+    /// Whether the node has a `<name>.bias` parameter.
     pub bias: bool,
 }
 
+/// A 2-D transposed convolution (ONNX `ConvTranspose`, one group, no dilation).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConvTranspose {
+    /// Output channels: dim 1 of the weight.
     pub out_channels: usize,
+    /// Kernel size, (height, width).
     pub kernel: [usize; 2],
+    /// Stride, (height, width).
     pub stride: [usize; 2],
     /// ONNX order: [top, left, bottom, right].
     pub pads: [usize; 4],
+    /// Extra output rows and columns at the end, (height, width); each below the stride.
     pub output_padding: [usize; 2],
+    /// Whether the node has a `<name>.bias` parameter.
     pub bias: bool,
 }
 
+/// A 2-D max pool (ONNX `MaxPool`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaxPool {
+    /// Window size, (height, width).
     pub kernel: [usize; 2],
+    /// Stride, (height, width).
     pub stride: [usize; 2],
+    /// ONNX order: [top, left, bottom, right].
     pub pads: [usize; 4],
 }
 
+/// What a node computes: the ONNX operators the builder writes and reads back.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Op {
+    /// A network input; its shape is given, not inferred.
     Input,
+    /// A convolution: parameters `weight` and, if it has one, `bias`.
     Conv(Conv),
+    /// A transposed convolution: parameters `weight` and, if it has one, `bias`.
     ConvTranspose(ConvTranspose),
+    /// Inference-mode batch normalization, parameters [`BN_SUFFIXES`].
     BatchNorm {
+        /// Added to the variance before its square root.
         epsilon: f32,
     },
+    /// Element-wise max(x, 0).
     Relu,
+    /// Element-wise logistic function.
     Sigmoid,
+    /// Element-wise sum of two inputs of the same shape (no broadcasting).
     Add,
     /// Concatenation along channels.
     Concat,
+    /// A max pool.
     MaxPool(MaxPool),
 }
 
@@ -69,7 +96,7 @@ impl Op {
     }
 
     /// The parameters this op owns, as (suffix appended to the node name, shape),
-    /// in the order ONNX takes them as inputs.
+    /// in the order ONNX takes them as inputs; `input` is the shape of its first input.
     pub fn param_specs(&self, input: &Shape) -> Vec<(&'static str, Vec<usize>)> {
         let c_in = input[1];
         match self {
@@ -111,16 +138,22 @@ impl Op {
 /// BatchNormalization parameters in ONNX input order, named as PyTorch names them.
 pub const BN_SUFFIXES: [&str; 4] = ["weight", "bias", "running_mean", "running_var"];
 
+/// One operation of a [`Graph`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Node {
     /// Unique; also the prefix of the node's parameter names (`<name>.weight`).
     pub name: String,
+    /// What it computes.
     pub op: Op,
+    /// The nodes it reads, in operand order.
     pub inputs: Vec<NodeId>,
+    /// Its output shape, as last inferred.
     pub shape: Shape,
 }
 
 impl Node {
+    /// The names of this node's parameters (`<name>.<suffix>`), in ONNX input order;
+    /// none for a node without inputs. Panics if its first input is not in `graph`.
     pub fn param_names(&self, graph: &Graph) -> Vec<String> {
         match self.inputs.first() {
             Some(&i) => self
@@ -137,8 +170,11 @@ impl Node {
 /// A PIXOR network: nodes in topological order, named outputs, parameters.
 #[derive(Clone, Debug, Default)]
 pub struct Graph {
+    /// Every node, each after the nodes it reads.
     pub nodes: Vec<Node>,
+    /// The network outputs as (output name, node producing it).
     pub outputs: Vec<(String, NodeId)>,
+    /// Every node's parameters, named `<node>.<suffix>`.
     pub params: Params,
 }
 
@@ -154,7 +190,8 @@ fn shape_error(node: &str, op: &Op, detail: String) -> BuildError {
 /// arithmetic would overflow (sizes from a file can be anything).
 fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option<usize> {
     let padded = input.checked_add(pad)?;
-    // A kernel of 0 (a MaxPool without kernel_shape) over usize::MAX padded cells overflows the + 1.
+    // A kernel of 0 (a MaxPool without kernel_shape) over usize::MAX padded cells
+    // overflows the + 1.
     (padded >= kernel && stride > 0)
         .then(|| ((padded - kernel) / stride).checked_add(1))
         .flatten()
@@ -162,6 +199,12 @@ fn spatial_out(input: usize, kernel: usize, stride: usize, pad: usize) -> Option
 
 /// Output shape of `op` named `node` applied to `inputs`, checking the parameters'
 /// shapes in `params` where the op has any.
+///
+/// Refuses ([`BuildError::Shape`], naming `node`) a wrong number of inputs, a missing
+/// or misshapen parameter, a window that does not fit its input, transposed-conv pads
+/// or output padding that give no output, Add operands of different shapes, Concat
+/// inputs that differ outside the channel axis, sizes that overflow, and any
+/// [`Op::Input`], whose shape is given rather than inferred.
 pub fn infer_shape(
     node: &str,
     op: &Op,
@@ -310,10 +353,12 @@ pub fn infer_shape(
 }
 
 impl Graph {
+    /// The id of the node named `name`, if any; a linear search.
     pub fn node_id(&self, name: &str) -> Option<NodeId> {
         self.nodes.iter().position(|n| n.name == name)
     }
 
+    /// The shape of the output named `name`, if the graph has one.
     pub fn output_shape(&self, name: &str) -> Option<Shape> {
         self.outputs
             .iter()
@@ -323,6 +368,9 @@ impl Graph {
 
     /// Re-runs shape inference over the whole graph, refreshing each node's shape;
     /// used after passes and after reading a graph from a file.
+    ///
+    /// Refuses ([`BuildError::Shape`]) a node that reads a node not before it, and what
+    /// [`infer_shape`] refuses; the nodes before the refused one keep their new shapes.
     pub fn infer_all(&mut self) -> Result<(), BuildError> {
         for id in 0..self.nodes.len() {
             let node = &self.nodes[id];
@@ -343,7 +391,7 @@ impl Graph {
         Ok(())
     }
 
-    /// Ids of the nodes that read node `id`'s output.
+    /// Ids of the nodes that read node `id`'s output; a scan of every node.
     pub fn consumers(&self, id: NodeId) -> Vec<NodeId> {
         (0..self.nodes.len())
             .filter(|&n| self.nodes[n].inputs.contains(&id))
@@ -357,6 +405,7 @@ impl Graph {
 
     /// Multiply-accumulates of node `id`: each output of a Conv reads C_in × kernel
     /// inputs; each input of a ConvTranspose is scattered to C_out × kernel outputs.
+    /// Panics if `id` is not a node of the graph.
     pub fn node_macs(&self, id: NodeId) -> u64 {
         let n = &self.nodes[id];
         let input = n

@@ -192,7 +192,8 @@ fn tensor_data(t: &pb::TensorProto) -> Option<Vec<f32>> {
     Some(t.float_data.clone())
 }
 
-/// The `pixor.config` of a model, without building its graph.
+/// The `pixor.config` of a model, without building its graph; refuses
+/// ([`BuildError::Onnx`]) a model without one, or one that does not parse or validate.
 pub fn read_config(model: &pb::ModelProto, path: &Path) -> Result<DetectorConfig, BuildError> {
     DetectorConfig::from_metadata(
         model
@@ -206,6 +207,9 @@ pub fn read_config(model: &pb::ModelProto, path: &Path) -> Result<DetectorConfig
     })
 }
 
+/// Decodes the bytes of an ONNX file; `path` only names it in errors. Refuses
+/// ([`BuildError::Onnx`]) bytes that are not an ONNX model. Copies the whole model out
+/// of `bytes`.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<pb::ModelProto, BuildError> {
     pb::ModelProto::decode(bytes).map_err(|e| BuildError::Onnx {
         path: path.display().to_string(),
@@ -214,11 +218,23 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<pb::ModelProto, BuildError> {
 }
 
 /// Reads the graph and configuration of a PIXOR ONNX model.
+///
+/// Reads the whole file; refuses ([`BuildError::File`]) one that cannot be read, and
+/// what [`decode`] and [`from_model_proto`] refuse.
 pub fn read(path: &Path) -> Result<(Graph, DetectorConfig), BuildError> {
     let bytes = std::fs::read(path).map_err(|e| BuildError::file(path, e))?;
     from_model_proto(&decode(&bytes, path)?, path)
 }
 
+/// The graph and configuration of a decoded model; `path` only names it in errors.
+///
+/// Refuses ([`BuildError::Onnx`]) what [`read_config`] refuses; a model without a
+/// graph; an input without a static 4-D shape; a node name used twice; an input no
+/// earlier node produces; an op, attribute or attribute value the writer never writes;
+/// parameter inputs the op does not take; an initializer that is not float32 or whose
+/// dims do not match its values; a node whose shape inference fails; and an output no
+/// node produces or that is declared with another shape than it computes.
+/// Initializers no node reads are ignored. Copies every parameter it reads.
 pub fn from_model_proto(
     model: &pb::ModelProto,
     path: &Path,

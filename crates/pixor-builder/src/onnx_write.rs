@@ -6,11 +6,14 @@ use tract_onnx::pb::attribute_proto::AttributeType;
 
 use crate::ir::{Graph, Node, Op, Shape};
 
+/// The ONNX IR version the model declares.
 pub const IR_VERSION: i64 = 8;
+/// The version of the default-domain operator set the model imports.
 pub const OPSET: i64 = 17;
 const FLOAT: i32 = pb::tensor_proto::DataType::Float as i32;
 
 /// The name of the tensor node `id` produces: a graph output's name, else the node's.
+/// Panics if `id` is not a node of `graph`.
 pub fn tensor_name(graph: &Graph, id: usize) -> &str {
     graph
         .outputs
@@ -118,6 +121,9 @@ fn node_proto(graph: &Graph, id: usize, node: &Node) -> pb::NodeProto {
 
 /// The complete model: opset 17, IR version 8, standard ops only, a static input,
 /// every output declared with its shape, and the configuration as metadata.
+///
+/// Infallible: the graph and configuration are written as they are, unchecked. Copies
+/// every parameter into the model, in [`crate::params::Params`] order.
 pub fn to_model_proto(graph: &Graph, config: &DetectorConfig) -> pb::ModelProto {
     let mut g = pb::GraphProto {
         name: config.profile.clone(),
@@ -160,6 +166,8 @@ pub fn to_model_proto(graph: &Graph, config: &DetectorConfig) -> pb::ModelProto 
     }
 }
 
+/// [`to_model_proto`] encoded: the contents of a `.onnx` file. Holds the parameters
+/// twice besides the graph's while encoding.
 pub fn to_bytes(graph: &Graph, config: &DetectorConfig) -> Vec<u8> {
     use prost::Message;
     to_model_proto(graph, config).encode_to_vec()

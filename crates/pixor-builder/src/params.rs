@@ -5,11 +5,15 @@ use std::collections::BTreeMap;
 /// A dense float32 tensor, row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tensor {
+    /// Dimensions, outermost first.
     pub shape: Vec<usize>,
+    /// The values; as many as the product of `shape`.
     pub data: Vec<f32>,
 }
 
 impl Tensor {
+    /// A tensor of `shape`, all zeros. Unchecked: the caller bounds the size (a built
+    /// network is capped, [`crate::graph_builder::MAX_PARAMETER_VALUES`]).
     pub fn zeros(shape: Vec<usize>) -> Self {
         let n = shape.iter().product();
         Tensor {
@@ -18,6 +22,7 @@ impl Tensor {
         }
     }
 
+    /// A tensor of `shape`, every value `value`; unchecked as [`Self::zeros`].
     pub fn filled(shape: Vec<usize>, value: f32) -> Self {
         let n = shape.iter().product();
         Tensor {
@@ -26,10 +31,12 @@ impl Tensor {
         }
     }
 
+    /// Number of values.
     pub fn len(&self) -> usize {
         self.data.len()
     }
 
+    /// Whether the tensor has no values.
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }
@@ -44,10 +51,12 @@ pub struct Params {
 }
 
 impl Params {
+    /// The tensor named `name`, if any.
     pub fn get(&self, name: &str) -> Option<&Tensor> {
         self.tensors.get(name)
     }
 
+    /// The tensor named `name`, if any, to change in place.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut Tensor> {
         self.tensors.get_mut(name)
     }
@@ -59,20 +68,25 @@ impl Params {
         }
     }
 
+    /// Removes and returns the tensor named `name`, if any; linear in the number of
+    /// tensors, as the order is a list.
     pub fn remove(&mut self, name: &str) -> Option<Tensor> {
         let t = self.tensors.remove(name)?;
         self.order.retain(|n| n != name);
         Some(t)
     }
 
+    /// Number of tensors.
     pub fn len(&self) -> usize {
         self.order.len()
     }
 
+    /// Whether there are no tensors.
     pub fn is_empty(&self) -> bool {
         self.order.is_empty()
     }
 
+    /// (name, tensor) pairs in insertion order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, &Tensor)> {
         self.order.iter().map(|n| (n.as_str(), &self.tensors[n]))
     }
@@ -120,7 +134,8 @@ fn stream(seed: u64, name: &str) -> SplitMix64 {
 }
 
 /// Kaiming-normal (He et al. 2015, fan-in, ReLU gain): std = sqrt(2 / fan_in), with
-/// fan_in = shape[1] × kernel area, as PyTorch's `kaiming_normal_` computes it.
+/// fan_in = `shape[1]` × kernel area, as PyTorch's `kaiming_normal_` computes it.
+/// Deterministic by seed and name; panics on an empty `shape`.
 pub fn kaiming_normal(shape: Vec<usize>, seed: u64, name: &str) -> Tensor {
     let fan_in: usize = shape[1..].iter().product();
     let std = (2.0 / fan_in.max(1) as f64).sqrt();

@@ -10,52 +10,82 @@ use serde::Deserialize;
 
 use crate::BuildError;
 
+/// An architecture profile, one TOML file of `models/`; [`Profile::load`] and
+/// [`Profile::parse`] refuse unknown keys and invalid values. Built by value, it is
+/// unchecked.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Profile {
+    /// The `[detector]` table: the input grid and the decoding defaults.
     pub detector: DetectorSection,
+    /// The `[backbone]` table.
     pub backbone: Backbone,
+    /// The `[top_down]` table.
     pub top_down: TopDown,
+    /// The `[header]` table.
     pub header: Header,
 }
 
+/// `out_of_range` as a profile spells it; see [`OutOfRange`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OutOfRangeSetting {
+    /// `"channels"`: [`OutOfRange::Channels`].
     Channels,
+    /// `"drop"`: [`OutOfRange::Drop`].
     Drop,
 }
 
+/// The `[detector]` table. Fields become the [`DetectorConfig`] fields of the same
+/// names, which document them; `out_of_range` decides the channels.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DetectorSection {
+    /// The profile's name, recorded in the model.
     pub profile: String,
+    /// The region the input grid covers, metres.
     pub roi: Roi,
+    /// Cell sizes of the input grid.
     pub resolution: Resolution,
+    /// What happens to points outside the ROI's z range.
     pub out_of_range: OutOfRangeSetting,
+    /// Where the regressed centre offsets are measured from.
     pub cell_anchor: CellAnchor,
+    /// Mean of each regression target; a weights file's statistics replace it.
     pub target_mean: [f32; 6],
+    /// Standard deviation of each regression target; a weights file's replace it.
     pub target_std: [f32; 6],
+    /// Default detection threshold.
     pub score_threshold: f32,
+    /// Default NMS IoU threshold.
     pub nms_iou: f32,
+    /// Default number of candidates that go into NMS.
     pub pre_nms_top_k: usize,
 }
 
+/// The `[backbone]` table; its `kind` key picks the variant.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "kind", deny_unknown_fields)]
 pub enum Backbone {
     /// The paper's: a stem of 3×3 convs, then four stages of bottleneck residual units.
     #[serde(rename = "resnet-bottleneck")]
     Resnet {
+        /// Width of each stem conv, all at stride 1.
         stem_channels: Vec<usize>,
+        /// Bottleneck units per stage; each stage's first unit has stride 2.
         units: [usize; 4],
+        /// Middle (3×3) width of each stage's units.
         middle_channels: [usize; 4],
+        /// A unit's output width as a multiple of its middle width.
         expansion: usize,
     },
     /// VGG16's conv stages (channels per conv, per stage) with 2×2 pooling between
     /// stages; the last three stages feed the top-down path.
     #[serde(rename = "vgg")]
-    Vgg { stages: Vec<Vec<usize>> },
+    Vgg {
+        /// Per stage, the width of each 3×3 conv; at least three stages.
+        stages: Vec<Vec<usize>>,
+    },
 }
 
 /// The FPN-like path: 1×1 lateral convs on the last three backbone stages (deepest
@@ -63,9 +93,13 @@ pub enum Backbone {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TopDown {
+    /// Width of each lateral conv, deepest first; the last is the width of the map the
+    /// header reads.
     pub lateral_channels: [usize; 3],
 }
 
+/// How the score and geometry heads share the header's four convs (the paper's header
+/// ablation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum HeaderVariant {
@@ -77,14 +111,18 @@ pub enum HeaderVariant {
     NonSharing,
 }
 
+/// The `[header]` table: four 3×3 conv → BN layers, shared or per head as
+/// [`HeaderVariant`] says, then the score and geometry convs.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Header {
+    /// Which convs the heads share; fully shared when absent.
     #[serde(default = "default_variant")]
     pub variant: HeaderVariant,
     /// Width of the shared convs.
     pub channels: usize,
-    /// Width of the per-head convs; chosen so the variants' parameter counts stay close.
+    /// Width of the per-head convs, 64 when absent; chosen so the variants' parameter
+    /// counts stay close.
     #[serde(default = "default_branch_channels")]
     pub branch_channels: usize,
     /// ReLU after each header BatchNorm (the paper); philip-huang/PIXOR has none.
@@ -100,7 +138,7 @@ fn default_branch_channels() -> usize {
 }
 
 impl HeaderVariant {
-    /// (shared convs, per-head convs)
+    /// (shared convs, per-head convs), four convs on each head's path.
     pub fn conv_counts(self) -> (usize, usize) {
         match self {
             HeaderVariant::FullyShared => (4, 0),
@@ -111,11 +149,19 @@ impl HeaderVariant {
 }
 
 impl Profile {
+    /// Reads and parses the profile at `path`; refuses ([`BuildError::File`]) a file
+    /// that cannot be read, and what [`Self::parse`] refuses.
     pub fn load(path: &Path) -> Result<Self, BuildError> {
         let text = std::fs::read_to_string(path).map_err(|e| BuildError::file(path, e))?;
         Self::parse(&text, path)
     }
 
+    /// Parses and validates the profile `text`; `path` only names it in errors.
+    ///
+    /// Refuses ([`BuildError::Profile`]) TOML that does not match the schema, unknown
+    /// keys included; more height slices than pixor-config allows cells on an axis
+    /// (checked before any is named); a [`DetectorConfig`] that fails its validation;
+    /// and empty or zero widths, unit counts or expansion, or fewer than three VGG stages.
     pub fn parse(text: &str, path: &Path) -> Result<Self, BuildError> {
         let profile: Profile = toml::from_str(text).map_err(|e| BuildError::Profile {
             path: path.display().to_string(),
@@ -189,6 +235,8 @@ impl Profile {
         Ok(())
     }
 
+    /// The input's channel layout: one occupancy channel per height slice of `roi.z`,
+    /// the out-of-range channels if asked for, and the reflectance.
     pub fn layout(&self) -> ChannelLayout {
         let height_slices =
             pixor_config::axis_cells(self.detector.roi.z, self.detector.resolution.z);
@@ -204,6 +252,10 @@ impl Profile {
 
     /// The metadata the exported model carries. The output stride is the paper's 4
     /// for every backbone here; the builder checks the graph really produces it.
+    ///
+    /// Not validated. It names one channel per height slice, so on a profile that did
+    /// not come through [`Self::parse`] a tiny `resolution.z` can ask for any amount of
+    /// memory.
     pub fn detector_config(&self) -> DetectorConfig {
         let d = &self.detector;
         let layout = self.layout();
@@ -228,6 +280,7 @@ impl Profile {
     }
 }
 
+/// Input cells per output cell along each axis, for every network built here.
 pub const OUTPUT_STRIDE: usize = 4;
 
 /// The most height slices a profile may give: pixor-config's limit on cells along any axis,

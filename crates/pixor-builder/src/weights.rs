@@ -9,29 +9,44 @@ use safetensors::SafeTensors;
 use crate::ir::{Graph, Op};
 use crate::BuildError;
 
-/// Metadata keys the training tool may set in a safetensors header: the regression
-/// target statistics of its training set, as JSON arrays of six numbers.
+/// Metadata key the training tool may set in a safetensors header: the means of the
+/// regression targets over its training set, as a JSON array of six numbers.
 pub const META_TARGET_MEAN: &str = "pixor.target_mean";
+/// Metadata key for the targets' standard deviations, as [`META_TARGET_MEAN`].
 pub const META_TARGET_STD: &str = "pixor.target_std";
 
 /// A mismatch between a weights file and the graph.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WeightMismatch {
+    /// The graph has a parameter the file lacks.
     Missing {
+        /// The parameter's name.
         name: String,
+        /// The shape the graph needs.
         expected: Vec<usize>,
     },
+    /// The file has a tensor the graph has no parameter for (a BatchNorm's
+    /// `num_batches_tracked` excepted).
     Unexpected {
+        /// The tensor's name.
         name: String,
+        /// Its shape in the file.
         shape: Vec<usize>,
     },
+    /// The tensor's shape is not the parameter's.
     Shape {
+        /// The tensor's name.
         name: String,
+        /// The shape the graph needs.
         expected: Vec<usize>,
+        /// The shape in the file.
         found: Vec<usize>,
     },
+    /// The tensor is neither F32 nor F64.
     Dtype {
+        /// The tensor's name.
         name: String,
+        /// Its dtype, as safetensors names it.
         dtype: String,
     },
 }
@@ -96,18 +111,30 @@ fn to_f32(view: &TensorView) -> Option<Vec<f32>> {
 /// Statistics recorded in a weights file's metadata, if any.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct WeightsMetadata {
+    /// The value under [`META_TARGET_MEAN`], if the file has one.
     pub target_mean: Option<[f32; 6]>,
+    /// The value under [`META_TARGET_STD`], if the file has one.
     pub target_std: Option<[f32; 6]>,
 }
 
 /// Replaces every parameter of `graph` by the tensor of the same name in the
 /// safetensors file at `path`. All mismatches are collected and reported together;
 /// on error the graph is left unchanged.
+///
+/// Reads the whole file; refuses ([`BuildError::File`]) one that cannot be read, and
+/// what [`import_bytes`] refuses.
 pub fn import(graph: &mut Graph, path: &Path) -> Result<WeightsMetadata, BuildError> {
     let bytes = std::fs::read(path).map_err(|e| BuildError::file(path, e))?;
     import_bytes(graph, &bytes, path)
 }
 
+/// As [`import`], on a file's bytes; `path` only names the file in errors.
+///
+/// Refuses ([`BuildError::WeightMismatch`]) every tensor that is missing, unexpected,
+/// of another shape, or of another dtype than F32 or F64 (F64 is rounded to f32), and
+/// ([`BuildError::Weights`]) bytes that are not safetensors or metadata under
+/// [`META_TARGET_MEAN`] or [`META_TARGET_STD`] that is not six numbers. Holds an f32 copy
+/// of every tensor until all are checked; on error the graph is left unchanged.
 pub fn import_bytes(
     graph: &mut Graph,
     bytes: &[u8],
@@ -198,6 +225,10 @@ pub fn import_bytes(
 
 /// Writes every parameter as F32, plus an I64 zero `num_batches_tracked` for each
 /// BatchNorm so that PyTorch's `load_state_dict(strict=True)` accepts the file.
+///
+/// Refuses ([`BuildError::Weights`]) tensors safetensors cannot serialize, and what
+/// [`crate::write_atomically`] refuses, which leaves no partial file. Builds the whole
+/// file in memory first: two copies of the parameters besides the graph's.
 pub fn export(graph: &Graph, path: &Path) -> Result<(), BuildError> {
     let mut blobs: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = graph
         .params

@@ -20,12 +20,17 @@ pub enum OutOfRange {
 /// so the reflectance is the mean over in-range points only.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ChannelLayout {
+    /// Occupancy channels, one per height slice; at least 1 in a parsed layout.
     pub height_slices: usize,
+    /// Whether points outside the z range get channels or are dropped.
     pub out_of_range: OutOfRange,
 }
 
+/// Name of the channel flagging columns with a point below z min.
 pub const BELOW_Z_MIN: &str = "below_z_min";
+/// Name of the channel flagging columns with a point at or above z max.
 pub const ABOVE_Z_MAX: &str = "above_z_max";
+/// Name of the mean-reflectance channel, always the last.
 pub const REFLECTANCE_MEAN: &str = "reflectance_mean";
 
 fn occupancy_name(k: usize) -> String {
@@ -33,6 +38,7 @@ fn occupancy_name(k: usize) -> String {
 }
 
 impl ChannelLayout {
+    /// Channels of the input: the slices, 2 out-of-range channels if any, reflectance.
     pub fn channel_count(&self) -> usize {
         self.height_slices
             + match self.out_of_range {
@@ -47,10 +53,14 @@ impl ChannelLayout {
         (self.out_of_range == OutOfRange::Channels).then_some(self.height_slices)
     }
 
+    /// Index of the mean-reflectance channel, the last one.
     pub fn reflectance_channel(&self) -> usize {
         self.channel_count() - 1
     }
 
+    /// The channel names in order, as
+    /// [`DetectorConfig::channels`](crate::DetectorConfig::channels) stores them;
+    /// [`ChannelLayout::from_names`] reads them back.
     pub fn names(&self) -> Vec<String> {
         let mut names: Vec<String> = (0..self.height_slices).map(occupancy_name).collect();
         if self.out_of_range == OutOfRange::Channels {
@@ -61,8 +71,9 @@ impl ChannelLayout {
         names
     }
 
-    /// Recognizes a layout from its names; any other list is refused, naming the
-    /// first channel that does not fit.
+    /// Recognizes a layout from its names; any other list is refused
+    /// ([`ConfigError::Invalid`]), naming the first channel that does not fit, and so is
+    /// a list without occupancy channels.
     pub fn from_names(names: &[String]) -> Result<Self, ConfigError> {
         let height_slices = names
             .iter()

@@ -9,6 +9,8 @@
 //! Grid arithmetic lives here too ([`axis_cells`], [`cell_index`]) because the
 //! voxelizer, its Python reference and the decoder must agree on it bit for bit.
 
+#![deny(missing_docs)]
+
 mod layout;
 
 pub use layout::{ChannelLayout, OutOfRange};
@@ -24,12 +26,18 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Number of regression channels: cos θ, sin θ, dx, dy, log w, log l.
 pub const REG_CHANNELS: usize = 6;
 
+/// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// Not JSON, or JSON that does not match [`DetectorConfig`]: a missing, mistyped or
+    /// unknown field, or an unknown enum value.
     #[error("pixor.config is not valid JSON for this format: {0}")]
     Json(#[from] serde_json::Error),
+    /// Well-formed but inconsistent (see [`DetectorConfig::validate`]); the message names
+    /// the field and the value that fails.
     #[error("pixor.config: {0}")]
     Invalid(String),
+    /// The model's metadata has no [`METADATA_KEY`] entry.
     #[error("no pixor.config in the model's metadata (not exported by `pixor export`?)")]
     Missing,
 }
@@ -41,15 +49,20 @@ fn invalid(msg: impl Into<String>) -> ConfigError {
 /// Region of interest in the LiDAR frame, metres, each range half-open `[min, max)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Roi {
+    /// `[min, max)` along x (forward).
     pub x: [f32; 2],
+    /// `[min, max)` along y (left).
     pub y: [f32; 2],
+    /// `[min, max)` along z (up); the height slices divide it.
     pub z: [f32; 2],
 }
 
 /// Cell sizes in metres: `xy` for the BEV grid, `z` for the height slices.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Resolution {
+    /// Side of a BEV grid cell, along both x and y.
     pub xy: f32,
+    /// Thickness of a height slice.
     pub z: f32,
 }
 
@@ -67,7 +80,7 @@ pub enum CellAnchor {
 /// reader can refuse a model written under another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum YawConvention {
-    /// θ = atan2(reg[1], reg[0]) in the LiDAR frame, counter-clockwise from +x;
+    /// `θ = atan2(reg[1], reg[0])` in the LiDAR frame, counter-clockwise from +x;
     /// the box length l lies along the heading.
     #[serde(rename = "lidar_ccw_from_x")]
     LidarCcwFromX,
@@ -77,10 +90,13 @@ pub enum YawConvention {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DetectorConfig {
+    /// Version of this JSON layout; only [`FORMAT_VERSION`] is accepted.
     pub format_version: u32,
     /// Name of the architecture profile the model was built from.
     pub profile: String,
+    /// The region the input grid covers, cut into cells by [`cell_index`].
     pub roi: Roi,
+    /// Cell sizes of the input grid.
     pub resolution: Resolution,
     /// Names of the input channels in order; see [`ChannelLayout`].
     pub channels: Vec<String>,
@@ -88,17 +104,28 @@ pub struct DetectorConfig {
     pub input_shape: [usize; 4],
     /// Input cells per output cell along each axis.
     pub output_stride: usize,
+    /// Per regression channel, the offset of the targets' normalization: the network
+    /// emits `(v - mean) / std`, so decoding computes `v · std + mean`. Finite.
     pub target_mean: [f32; REG_CHANNELS],
+    /// Per regression channel, the scale of that normalization. Finite and positive.
     pub target_std: [f32; REG_CHANNELS],
+    /// Where the regressed centre offsets are measured from.
     pub cell_anchor: CellAnchor,
+    /// How the regressed yaw is encoded.
     pub yaw_convention: YawConvention,
+    /// Default detection threshold in `[0, 1]`: a cell whose score is strictly above it
+    /// is a candidate.
     pub score_threshold: f32,
+    /// Default NMS IoU threshold in `[0, 1]`: a candidate overlapping a kept box by more
+    /// is suppressed.
     pub nms_iou: f32,
+    /// At most this many candidates, the best scoring, go into NMS; at least 1.
     pub pre_nms_top_k: usize,
 }
 
 /// Cells along one axis: `round((max - min) / res)`, computed in f32 as the
-/// voxelizer contract states.
+/// voxelizer contract states. Unchecked: a negative or NaN quotient gives 0, an
+/// overflowing one saturates; [`DetectorConfig::validate`] bounds the result.
 pub fn axis_cells(range: [f32; 2], res: f32) -> usize {
     ((range[1] - range[0]) / res).round() as usize
 }
@@ -118,6 +145,10 @@ pub fn cell_index(v: f32, min: f32, res: f32) -> Option<i64> {
 }
 
 impl DetectorConfig {
+    /// Parses and [validates](DetectorConfig::validate) one JSON value.
+    ///
+    /// Refuses text that does not deserialize, unknown fields included
+    /// ([`ConfigError::Json`]), and an inconsistent configuration ([`ConfigError::Invalid`]).
     pub fn from_json(text: &str) -> Result<Self, ConfigError> {
         let config: DetectorConfig = serde_json::from_str(text)?;
         config.validate()?;
@@ -126,6 +157,9 @@ impl DetectorConfig {
 
     /// Finds and parses the configuration among a model's metadata entries (ONNX
     /// `metadata_props` as key/value pairs).
+    ///
+    /// [`ConfigError::Missing`] without a [`METADATA_KEY`] entry (the first one is read);
+    /// otherwise the errors of [`DetectorConfig::from_json`].
     pub fn from_metadata<'a>(
         entries: impl IntoIterator<Item = (&'a str, &'a str)>,
     ) -> Result<Self, ConfigError> {
@@ -136,6 +170,8 @@ impl DetectorConfig {
         Self::from_json(value)
     }
 
+    /// The configuration as one line of JSON, the value [`DetectorConfig::from_json`]
+    /// reads. Not validated: an invalid configuration is written as it is.
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("a DetectorConfig always serializes")
     }
@@ -148,15 +184,20 @@ impl DetectorConfig {
         )
     }
 
+    /// Height slices: `roi.z` over `resolution.z`, as [`axis_cells`] counts them.
     pub fn height_slices(&self) -> usize {
         axis_cells(self.roi.z, self.resolution.z)
     }
 
+    /// The channel layout [`DetectorConfig::channels`] names; refused as
+    /// [`ConfigError::Invalid`] when they name none (see [`ChannelLayout::from_names`]).
     pub fn layout(&self) -> Result<ChannelLayout, ConfigError> {
         ChannelLayout::from_names(&self.channels)
     }
 
-    /// Output map size as (height, width) = (y cells, x cells) / stride.
+    /// Output map size as (height, width) = (y cells, x cells) / stride, from
+    /// `input_shape`. Panics when `output_stride` is 0, which [`DetectorConfig::validate`]
+    /// refuses.
     pub fn output_hw(&self) -> (usize, usize) {
         (
             self.input_shape[2] / self.output_stride,
@@ -164,7 +205,13 @@ impl DetectorConfig {
         )
     }
 
-    /// Checks every internal consistency a runtime relies on.
+    /// Checks every internal consistency a runtime relies on, refusing the first that
+    /// fails with [`ConfigError::Invalid`]: the format version; finite ROI ranges with
+    /// min < max and finite, positive resolutions; 1 to 2^16 cells along each axis;
+    /// channel names of a known layout; an input of at most 2^31 floats, so that it stays
+    /// allocatable; as many occupancy channels as height slices; `input_shape` matching
+    /// all of these; an `output_stride` dividing the grid; finite means and positive
+    /// deviations; both thresholds in `[0, 1]`; `pre_nms_top_k` at least 1.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.format_version != FORMAT_VERSION {
             return Err(invalid(format!(

@@ -5,14 +5,18 @@
 /// are left out before a curve is built).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outcome {
+    /// The detection's confidence; curves rank outcomes by it, highest first.
     pub score: f64,
+    /// Whether the detection was matched to a counted ground truth.
     pub true_positive: bool,
 }
 
 /// A precision–recall curve: one point per distinct score, in descending score order.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct PrCurve {
+    /// Recall at each operating point, non-decreasing, in 0..=1.
     pub recall: Vec<f64>,
+    /// Precision at each operating point (raw, not the envelope), in 0..=1.
     pub precision: Vec<f64>,
 }
 
@@ -22,6 +26,7 @@ impl PrCurve {
     /// Detections with equal scores are one operating point (the curve is evaluated only
     /// where the score threshold can separate detections), so the result does not depend
     /// on the order of ties. `None` when there is no ground truth: recall is undefined.
+    /// Copies and sorts `outcomes`: O(n log n) time, O(n) memory.
     pub fn from_outcomes(outcomes: &[Outcome], ground_truth: usize) -> Option<PrCurve> {
         if ground_truth == 0 {
             return None;
@@ -49,7 +54,8 @@ impl PrCurve {
 
     /// The area under the curve with precision made monotone (each point takes the best
     /// precision at its recall or beyond), summed over every recall step: the PASCAL VOC
-    /// 2010+ "all points" AP. An empty curve (no detections) has AP 0.
+    /// 2010+ "all points" AP. An empty curve (no detections) has AP 0. O(n), one
+    /// allocation for the envelope.
     pub fn average_precision(&self) -> f64 {
         let monotone = monotone_precision(&self.precision);
         let mut previous_recall = 0.0;
@@ -62,7 +68,7 @@ impl PrCurve {
     }
 }
 
-/// `p[i] = max(p[i..])`: the precision envelope.
+/// `p[i] = max(p[i..])`: the precision envelope, as a new vector of the same length; O(n).
 pub fn monotone_precision(precision: &[f64]) -> Vec<f64> {
     let mut out = precision.to_vec();
     for i in (0..out.len().saturating_sub(1)).rev() {
@@ -73,6 +79,9 @@ pub fn monotone_precision(precision: &[f64]) -> Vec<f64> {
 
 /// KITTI's 11-point AP from the precision at the 11 sampled recall points 0, 0.1, ..., 1
 /// (the devkit's `N_SAMPLE_PTS = 11`): their mean.
+///
+/// Debug builds panic unless there are exactly 11 samples; release builds divide the sum
+/// of whatever is given by 11.
 pub fn kitti_ap_r11(precision_at_samples: &[f64]) -> f64 {
     debug_assert_eq!(precision_at_samples.len(), 11);
     precision_at_samples.iter().sum::<f64>() / 11.0
@@ -80,6 +89,9 @@ pub fn kitti_ap_r11(precision_at_samples: &[f64]) -> f64 {
 
 /// KITTI's 40-point AP (Simonelli et al., ICCV 2019) from the precision at the 41 sampled
 /// recall points 0, 1/40, ..., 1: the mean of all but the one at recall 0.
+///
+/// Debug builds panic unless there are exactly 41 samples; release builds divide the sum
+/// of all but the first by 40, and panic on an empty slice.
 pub fn kitti_ap_r40(precision_at_samples: &[f64]) -> f64 {
     debug_assert_eq!(precision_at_samples.len(), 41);
     precision_at_samples[1..].iter().sum::<f64>() / 40.0

@@ -13,8 +13,11 @@ use crate::{read_predictions, EvalError, Prediction};
 pub struct Frame {
     /// The file stem shared by the label, calib and prediction files, e.g. `000001`.
     pub name: String,
+    /// The labels of the frame's `label_2` file, every class and DontCare included.
     pub ground_truth: Vec<Label>,
+    /// The frame's detections, in file order; empty when it has no prediction file.
     pub predictions: Vec<Prediction>,
+    /// The frame's calibration, which converts between the camera and LiDAR frames.
     pub calib: Calib,
     /// Image 2 size (width, height) in pixels.
     pub image_size: (u32, u32),
@@ -23,6 +26,7 @@ pub struct Frame {
 /// The evaluated frames, with what was missing on the prediction side.
 #[derive(Debug, Clone)]
 pub struct Dataset {
+    /// One per ground-truth label file, sorted by name.
     pub frames: Vec<Frame>,
     /// Frames with ground truth but no prediction file: evaluated as "no detections".
     pub frames_without_predictions: Vec<String>,
@@ -45,6 +49,12 @@ pub struct DatasetPaths {
 /// [`pixor_kitti::DEFAULT_IMAGE_SIZE`]. A prediction file (`.json` or `.txt`) whose
 /// frame has no ground truth is an error, as is a frame with both a `.json` and a
 /// `.txt` prediction file: either means the folders do not belong together.
+///
+/// Errors: [`EvalError::Invalid`] for a folder that cannot be listed, a ground-truth
+/// folder without label files and the two mismatches above; [`EvalError::Kitti`] for a
+/// label or calib file (each frame needs both) that cannot be read or parsed; whatever
+/// [`read_predictions`] refuses. Every file is read once and the whole dataset is held
+/// in memory.
 pub fn load_dataset(
     paths: &DatasetPaths,
     image_sizes: &HashMap<String, (u32, u32)>,

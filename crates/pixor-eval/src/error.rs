@@ -7,16 +7,24 @@ use std::path::PathBuf;
 /// `Display` is one line starting with the file (where there is one) and the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
+    /// A prediction file that could not be read at all.
     #[error("{}: cannot read predictions: {source}", path.display())]
     Io {
+        /// The prediction file.
         path: PathBuf,
+        /// Why reading it failed.
         #[source]
         source: std::io::Error,
     },
 
     /// A prediction file whose content is not what its extension promises.
     #[error("{}: predictions: {reason}", path.display())]
-    Predictions { path: PathBuf, reason: String },
+    Predictions {
+        /// The prediction file.
+        path: PathBuf,
+        /// What is wrong with it, including the detection or line where there is one.
+        reason: String,
+    },
 
     /// A KITTI file (label, calib, image sizes) that pixor-kitti refused.
     #[error(transparent)]

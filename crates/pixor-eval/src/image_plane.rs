@@ -8,7 +8,9 @@ use rstar::{RTree, AABB};
 use crate::spatial::COORDINATE_LIMIT;
 use crate::Prediction;
 
-/// Whether the 3D box centre projects into image 2: KITTI labels nothing else.
+/// Whether the 3D box centre projects into image 2 of `image_size` (width, height)
+/// pixels, half-open on both axes: KITTI labels nothing else. False when the centre's
+/// depth is at most [`pixor_kitti::MIN_DEPTH`].
 pub fn centre_in_image(b: &LidarBox, calib: &Calib, image_size: (u32, u32)) -> bool {
     let Some([u, v]) = calib.project_rect(calib.velo_to_rect([b.x, b.y, b.z])) else {
         return false;
@@ -16,7 +18,9 @@ pub fn centre_in_image(b: &LidarBox, calib: &Calib, image_size: (u32, u32)) -> b
     (0.0..f64::from(image_size.0)).contains(&u) && (0.0..f64::from(image_size.1)).contains(&v)
 }
 
-/// The prediction's image 2 box: the file's for KITTI results, else its 3D box projected.
+/// The prediction's image 2 box `[left, top, right, bottom]` in pixels: the file's for
+/// KITTI results, else its 3D box projected and clipped to `image_size`. `None` for a
+/// JSON detection whose box misses the image or whose centre is behind the camera.
 pub fn image_box(
     prediction: &Prediction,
     calib: &Calib,
@@ -30,7 +34,8 @@ pub fn image_box(
     }
 }
 
-/// Intersection of two image boxes over the area of the first (0 when disjoint).
+/// Intersection of two image boxes `[left, top, right, bottom]` over the area of the
+/// first: 0 when they are disjoint, touch, or either is empty.
 pub fn overlap_of_first(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let w = a[2].min(b[2]) - a[0].max(b[0]);
     let h = a[3].min(b[3]) - a[1].max(b[1]);
@@ -105,7 +110,7 @@ impl DontCareRegions {
             COORDINATE_LIMIT,
         ];
         let query = AABB::from_corners(lower.map(clamped), upper.map(clamped));
-        // The tree's internal iteration: its iterator costs several times more per region.
+        // The tree's internal iteration, not its iterator, which costs more per region.
         let found = self.tree.locate_in_envelope_int(query, |region| {
             if covers(region) {
                 ControlFlow::Break(())

@@ -74,6 +74,8 @@
 //! - OpenPCDet's R11 samples the 41-point thresholds at every fourth point; ours follows
 //!   the devkit's 11-point run, which can differ in the last digits.
 
+#![deny(missing_docs)]
+
 mod curve;
 mod dataset;
 mod error;
@@ -104,7 +106,9 @@ pub use report::{KittiBevReport, PerDifficulty, PerRange, Report};
 /// What [`evaluate`] may be told.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalSettings {
+    /// The region of the paper's metric; [`Roi::PAPER`] by default.
     pub roi: Roi,
+    /// Where KITTI's metric may leave the devkit; the devkit's behaviour by default.
     pub kitti: KittiOptions,
 }
 
@@ -120,11 +124,18 @@ impl Default for EvalSettings {
 /// Both metrics over one dataset.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
+    /// The paper's metric, one result per [`RANGE_BINS`] entry (the curves to plot).
     pub ranges: Vec<RangeResult>,
+    /// KITTI's official BEV AP.
     pub kitti: KittiResult,
+    /// Both, as JSON and table.
     pub report: Report,
 }
 
+/// Runs [`evaluate_paper`] and [`evaluate_kitti`] on `dataset` and builds the [`Report`].
+///
+/// Refuses what they refuse: [`EvalError::Invalid`] when a metric's overlapping
+/// detection–ground truth pairs exceed its memory bound. Costs the two metrics together.
 pub fn evaluate(dataset: &Dataset, settings: &EvalSettings) -> Result<Evaluation, EvalError> {
     let ranges = evaluate_paper(&dataset.frames, &settings.roi)?;
     let kitti = evaluate_kitti(&dataset.frames, &settings.kitti)?;

@@ -25,12 +25,16 @@ const IGNORED_CLASSES: [&str; 3] = ["Van", "Truck", "Tram"];
 /// A distance band, `min <= d < max` metres from the sensor in the BEV.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeBin {
+    /// The bin's name in the paper's table and in the JSON report, e.g. `30-50`.
     pub name: &'static str,
+    /// Lower bound (included), metres.
     pub min: f64,
+    /// Upper bound (excluded), metres.
     pub max: f64,
 }
 
 impl RangeBin {
+    /// Whether `distance` lies in `[min, max)`; false for NaN.
     pub fn contains(&self, distance: f64) -> bool {
         (self.min..self.max).contains(&distance)
     }
@@ -63,7 +67,9 @@ pub const RANGE_BINS: [RangeBin; 4] = [
 /// The evaluated region of the LiDAR ground plane, closed intervals in metres.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Roi {
+    /// `[min, max]` along LiDAR x (forward), metres.
     pub x: [f64; 2],
+    /// `[min, max]` along LiDAR y (left), metres.
     pub y: [f64; 2],
 }
 
@@ -74,6 +80,7 @@ impl Roi {
         y: [-40.0, 40.0],
     };
 
+    /// Whether the ground point (x, y) lies in the region, bounds included; false for NaN.
     pub fn contains(&self, x: f64, y: f64) -> bool {
         (self.x[0]..=self.x[1]).contains(&x) && (self.y[0]..=self.y[1]).contains(&y)
     }
@@ -82,6 +89,7 @@ impl Roi {
 /// The metric of one range bin.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RangeResult {
+    /// The bin evaluated.
     pub bin: RangeBin,
     /// Car ground truths counted in this bin (the recall denominator).
     pub ground_truth: usize,
@@ -90,7 +98,8 @@ pub struct RangeResult {
 }
 
 impl RangeResult {
-    /// AP at one of the [`IOU_THRESHOLDS`].
+    /// AP at one of the [`IOU_THRESHOLDS`] (matched to within 1e-9); `None` for any other
+    /// threshold and when the bin has no ground truth.
     pub fn ap_at(&self, threshold: f64) -> Option<f64> {
         let index = IOU_THRESHOLDS
             .iter()
@@ -98,7 +107,7 @@ impl RangeResult {
         self.curves[index].as_ref().map(PrCurve::average_precision)
     }
 
-    /// Mean AP over [`IOU_THRESHOLDS`].
+    /// Mean AP over [`IOU_THRESHOLDS`]; `None` when the bin has no ground truth.
     pub fn ap_avg(&self) -> Option<f64> {
         let aps: Option<Vec<f64>> = self
             .curves
@@ -134,10 +143,13 @@ struct PreparedFrame {
     overlaps: Overlaps,
 }
 
-/// Evaluates every bin of [`RANGE_BINS`] at every threshold of [`IOU_THRESHOLDS`].
+/// Evaluates every bin of [`RANGE_BINS`] at every threshold of [`IOU_THRESHOLDS`], one
+/// result per bin in that order.
 ///
-/// An error only when the frames' overlapping pairs exceed the memory bound
-/// ([`crate::overlaps::MAX_PAIRS`]).
+/// The only error is [`EvalError::Invalid`], when more than 2^25 detection–ground truth
+/// pairs over all frames overlap by IoU above the lowest threshold (boxes stacked by the
+/// thousand): the pairs are kept in memory, so their number is bounded. Each bin and
+/// threshold matches all frames anew (40 runs), each run reading only those pairs.
 pub fn evaluate_paper(frames: &[Frame], roi: &Roi) -> Result<Vec<RangeResult>, EvalError> {
     let mut budget = PairBudget::new();
     let prepared: Vec<PreparedFrame> = frames

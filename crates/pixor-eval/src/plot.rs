@@ -30,8 +30,9 @@ const CURVE_COLOURS: [RGBColor; 5] = [
     RGBColor(255, 127, 14),
 ];
 
-/// The plot's font: `PIXOR_PLOT_FONT` or the first of the usual files that exists, read
-/// once per process; `None` when there is none.
+/// The plot's font: the first readable file of `PIXOR_PLOT_FONT` and the usual places,
+/// read once per process and kept for its life; `None` when there is none. The file is not
+/// checked to be a font: [`plot_pr_curves`] draws without text when it is not.
 pub fn find_font() -> Option<&'static [u8]> {
     static FONT: OnceLock<Option<&'static [u8]>> = OnceLock::new();
     *FONT.get_or_init(|| {
@@ -52,7 +53,12 @@ fn plot_error(e: impl std::fmt::Display) -> EvalError {
 }
 
 /// Draws the curves of `ranges` as a PNG of `size` (width, height) pixels, with text
-/// when `font` (TrueType bytes) is given and valid.
+/// when `font` (TrueType bytes) is given and valid: one panel per range, two columns, the
+/// envelope of each [`PLOTTED_IOUS`] curve as a staircase.
+///
+/// Refuses a size under 200x150 with [`EvalError::Plot`], as it does a failure to draw or
+/// encode. A valid font is registered process-wide as `sans-serif`. Holds the RGB bitmap
+/// (3 bytes a pixel) and the PNG in memory.
 pub fn plot_pr_curves(
     ranges: &[RangeResult],
     size: (u32, u32),
@@ -165,6 +171,7 @@ fn draw_panel(
 }
 
 /// The precision envelope as a staircase from recall 0: its area is the all-point AP.
+/// Two points per curve point; extra entries of the longer slice are ignored.
 pub fn envelope_steps(recall: &[f64], precision: &[f64]) -> Vec<(f64, f64)> {
     let envelope = crate::curve::monotone_precision(precision);
     let mut points = Vec::with_capacity(2 * recall.len() + 1);

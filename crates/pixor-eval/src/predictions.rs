@@ -13,6 +13,7 @@ use crate::EvalError;
 pub struct Prediction {
     /// The bird's-eye-view box, LiDAR frame.
     pub bev: BevBox,
+    /// The detector's confidence, finite; higher ranks first.
     pub score: f64,
     /// The 3D box: from the label for KITTI files, from `bev` standing on
     /// [`CarPrior::default`] for JSON (which has no height).
@@ -42,7 +43,11 @@ struct JsonDetection {
 /// - `.txt`: KITTI label lines with a score (16 fields), in the camera frame, converted
 ///   with [`Calib::label_to_lidar`]; `calib` is required.
 ///
-/// Every value must be finite, sizes non-negative; errors name the file and the reason.
+/// Every value must be finite, sizes non-negative; errors name the file and the reason:
+/// [`EvalError::Predictions`] for another extension, a `.txt` without `calib`, JSON of
+/// another shape, a non-finite value, a negative size or a line without a score;
+/// [`EvalError::Io`] for a JSON file that cannot be read; [`EvalError::Kitti`] for a
+/// `.txt` that cannot be read or is not KITTI label lines. The file is read whole.
 pub fn read_predictions(path: &Path, calib: Option<&Calib>) -> Result<Vec<Prediction>, EvalError> {
     let extension = path
         .extension()

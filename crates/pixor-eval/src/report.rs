@@ -9,12 +9,16 @@ use crate::paper::{RangeResult, Roi, HEADLINE_IOU, IOU_THRESHOLDS};
 /// One value per range bin, under the paper's bin names.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct PerRange<T> {
+    /// 0–30 m.
     #[serde(rename = "0-30")]
     pub near: T,
+    /// 30–50 m.
     #[serde(rename = "30-50")]
     pub middle: T,
+    /// 50–70 m.
     #[serde(rename = "50-70")]
     pub far: T,
+    /// 0–70 m, the other three together.
     #[serde(rename = "0-70")]
     pub all: T,
 }
@@ -35,10 +39,14 @@ impl<T: Copy> PerRange<T> {
     }
 }
 
+/// One value per KITTI difficulty level.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct PerDifficulty<T> {
+    /// [`crate::Difficulty::Easy`].
     pub easy: T,
+    /// [`crate::Difficulty::Moderate`].
     pub moderate: T,
+    /// [`crate::Difficulty::Hard`].
     pub hard: T,
 }
 
@@ -56,33 +64,47 @@ impl<T: Copy> PerDifficulty<T> {
     }
 }
 
+/// KITTI's official BEV AP for Car at IoU 0.7, as [`crate::KittiResult`] gives it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct KittiBevReport {
+    /// AP over 11 recall points; `None` where no ground truth counts.
     pub r11: PerDifficulty<Option<f64>>,
+    /// AP over 40 recall points; `None` where no ground truth counts.
     pub r40: PerDifficulty<Option<f64>>,
     /// Ground truths counted for recall at each difficulty.
     pub ground_truth: PerDifficulty<usize>,
-    /// Whether DontCare regions were applied in the image plane (see `KittiOptions`).
+    /// Whether DontCare regions were applied in the image plane (see
+    /// [`crate::KittiOptions::dontcare_image_overlap`]).
     pub dontcare_image_overlap: bool,
 }
 
 /// Everything `pixor eval --json` writes.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Report {
+    /// Frames evaluated (those with ground truth).
     pub frames: usize,
+    /// Frames with ground truth but no prediction file, counted as no detections.
     pub frames_without_predictions: Vec<String>,
+    /// The region the paper's metric evaluated.
     pub roi: Roi,
+    /// The paper's AP at its headline IoU 0.7; `None` for a bin without ground truth.
     #[serde(rename = "ap_0.7")]
     pub ap_07: PerRange<Option<f64>>,
+    /// The paper's AP averaged over IoU 0.5:0.05:0.95; `None` for a bin without ground
+    /// truth.
     pub ap_avg: PerRange<Option<f64>>,
     /// AP at each IoU threshold, keyed `"0.50"`, `"0.55"`, ...
     pub ap_by_iou: BTreeMap<String, PerRange<Option<f64>>>,
     /// Car ground truths counted in each range bin.
     pub ground_truth: PerRange<usize>,
+    /// KITTI's official BEV AP.
     pub kitti_bev: KittiBevReport,
 }
 
 impl Report {
+    /// The report of one evaluation: `ranges` as [`crate::evaluate_paper`] returns them
+    /// (in [`crate::RANGE_BINS`] order; panics with fewer than four), `kitti` from
+    /// [`crate::evaluate_kitti`] and the settings they ran with.
     pub fn new(
         frames: usize,
         frames_without_predictions: Vec<String>,
@@ -117,12 +139,15 @@ impl Report {
         }
     }
 
+    /// The report as pretty-printed JSON with a final newline: fractions in 0..1, `null`
+    /// where undefined.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a report of numbers and strings serializes")
             + "\n"
     }
 
-    /// The paper's table (AP in percent) and KITTI's, as text.
+    /// The paper's table (AP in percent) and KITTI's, as text, `n/a` where undefined,
+    /// followed by the frames that had no prediction file.
     pub fn table(&self) -> String {
         let percent =
             |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |v| format!("{:.2}", 100.0 * v));

@@ -41,8 +41,8 @@ impl<T: Copy> BoxIndex<T> {
     /// Calls `visit` on a superset of the indexed boxes that touch `query` (both taken as
     /// closed boxes, corners in either order), with each one's extent as the tree holds it
     /// (clamped; NaN for one the tree could not hold), in no particular order. A query
-    /// with a NaN visits every box. (The tree's internal iteration: its iterator costs
-    /// several times more per box.)
+    /// with a NaN visits every box. (The tree's internal iteration, not its iterator,
+    /// which costs more per box.)
     pub(crate) fn visit_touching(&self, query: &[f64; 4], mut visit: impl FnMut(T, Extent)) {
         let everywhere = || {
             AABB::from_corners(

@@ -6,14 +6,20 @@
 /// the length along the heading and `w` the width across it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BevBox {
+    /// Centre x, metres.
     pub x: f64,
+    /// Centre y, metres.
     pub y: f64,
+    /// Heading in radians, counter-clockwise from +x; any finite value (not wrapped).
     pub yaw: f64,
+    /// Width across the heading, metres.
     pub w: f64,
+    /// Length along the heading, metres.
     pub l: f64,
 }
 
 impl BevBox {
+    /// The box with these fields, unchecked: see [`BevBox::is_valid`].
     pub fn new(x: f64, y: f64, yaw: f64, w: f64, l: f64) -> Self {
         BevBox { x, y, yaw, w, l }
     }
@@ -61,7 +67,9 @@ impl BevBox {
         self.w * self.l
     }
 
-    /// Radius of the circle through the four corners, centred on the box.
+    /// Radius of the circle through the four corners, centred on the box. [`crate::iou`]
+    /// gives 0 without clipping when the centres are farther apart than the sum of both
+    /// boxes' radii.
     pub fn circumradius(&self) -> f64 {
         0.5 * self.w.hypot(self.l)
     }

@@ -44,6 +44,9 @@ impl PreparedBox {
 /// Area of `a ∩ b` in square metres: 0.0 when either box is invalid (a non-finite
 /// field or a negative size, see [`BevBox::is_valid`]), otherwise within
 /// `[0, min(area a, area b)]`. Symmetric to the bit.
+///
+/// Costs a bounding-circle test, and for pairs within reach one clip of a quadrilateral
+/// by four edges; nothing is allocated.
 pub fn intersection_area(a: &BevBox, b: &BevBox) -> f64 {
     prepared_intersection(
         &PreparedBox::new(a),
@@ -56,7 +59,8 @@ pub fn intersection_area(a: &BevBox, b: &BevBox) -> f64 {
 ///
 /// 0.0 when either box is invalid (see [`BevBox::is_valid`]), when the union has no
 /// area (two degenerate boxes) or when the arithmetic overflows. Identical boxes give
-/// 1.0 to within rounding (1e-12), never more. Symmetric to the bit.
+/// 1.0 to within rounding (1e-12), never more. Symmetric to the bit. Costs what
+/// [`intersection_area`] costs.
 pub fn iou(a: &BevBox, b: &BevBox) -> f64 {
     prepared_iou(
         &PreparedBox::new(a),

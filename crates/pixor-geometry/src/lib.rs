@@ -10,6 +10,8 @@
 //! The Python references are `tools/iou_reference.py` and `tools/nms_reference.py`
 //! (shapely); the integration tests compare against them.
 
+#![deny(missing_docs)]
+
 mod bev_box;
 mod clip;
 mod iou;

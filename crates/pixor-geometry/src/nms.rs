@@ -6,10 +6,18 @@ use crate::clip::ClipScratch;
 use crate::iou::{prepared_iou, PreparedBox};
 use crate::BevBox;
 
+/// Why [`nms`] refused its input; nothing is suppressed in either case.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NmsError {
+    /// The box and score slices differ in length, so boxes and scores cannot be paired.
     #[error("nms: {boxes} boxes but {scores} scores")]
-    LengthMismatch { boxes: usize, scores: usize },
+    LengthMismatch {
+        /// Length of the box slice.
+        boxes: usize,
+        /// Length of the score slice.
+        scores: usize,
+    },
+    /// The IoU threshold is NaN, which no IoU can be compared with.
     #[error("nms: the IoU threshold is NaN")]
     NanThreshold,
 }
@@ -22,6 +30,10 @@ pub enum NmsError {
 /// the threshold does not suppress. Candidates with a NaN score are dropped. An
 /// invalid box (see [`BevBox::is_valid`]) overlaps nothing, so it is kept whenever
 /// `iou_threshold >= 0`; a negative threshold keeps only the first candidate.
+///
+/// Refuses slices of different lengths ([`NmsError::LengthMismatch`]) and a NaN
+/// threshold ([`NmsError::NanThreshold`]). Costs a sort of the candidates, then one IoU
+/// per candidate and kept box: O(n log n + n·k) for k kept boxes, no allocation per pair.
 pub fn nms(boxes: &[BevBox], scores: &[f32], iou_threshold: f64) -> Result<Vec<usize>, NmsError> {
     if boxes.len() != scores.len() {
         return Err(NmsError::LengthMismatch {

@@ -10,14 +10,17 @@ pub const OCCLUDED_UNKNOWN: i32 = 3;
 /// A 3D box in the LiDAR frame (x forward, y left, z up), metres and radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LidarBox {
-    /// Centre of the box (not of its bottom face).
+    /// Centre x (the centre of the box, not of its bottom face).
     pub x: f64,
+    /// Centre y.
     pub y: f64,
+    /// Centre z, half the height above the bottom face.
     pub z: f64,
     /// Extent across the heading.
     pub w: f64,
     /// Extent along the heading.
     pub l: f64,
+    /// Extent along z.
     pub h: f64,
     /// Heading, counter-clockwise from +x.
     pub yaw: f64,
@@ -47,7 +50,8 @@ impl Default for CarPrior {
 }
 
 impl LidarBox {
-    /// A 3D box from a BEV detection, standing on the prior's ground with its height.
+    /// A 3D box from a BEV detection, standing on the prior's ground with its height;
+    /// `yaw` is wrapped by [`normalize_angle`]. Unchecked: non-finite values pass through.
     pub fn from_bev(x: f64, y: f64, yaw: f64, w: f64, l: f64, prior: &CarPrior) -> LidarBox {
         LidarBox {
             x,

@@ -39,7 +39,8 @@ pub struct Calib {
 }
 
 impl Calib {
-    /// Reads a calib file; see [`Calib::parse`].
+    /// Reads a calib file; see [`Calib::parse`]. An unreadable file is
+    /// [`KittiError::Io`].
     pub fn read(path: &Path) -> Result<Calib, KittiError> {
         let text = std::fs::read_to_string(path).map_err(|e| KittiError::io(path, e))?;
         Calib::parse(&text, path)
@@ -51,6 +52,11 @@ impl Calib {
     /// (`P0`, `P1`, `P3`, `Tr_imu_to_velo`) are optional but checked when present, a known
     /// key may appear only once, and unknown keys are ignored. The composite LiDAR→rect
     /// transform must be invertible.
+    ///
+    /// Refuses a non-blank line without `:` ([`KittiError::CalibSyntax`]); a required key
+    /// missing, a known key repeated or with the wrong number of values or a value that
+    /// is not a finite number, and a singular transform ([`KittiError::Calib`], naming
+    /// the key).
     pub fn parse(text: &str, path: &Path) -> Result<Calib, KittiError> {
         let entries = parse_entries(text, path)?;
         let get = |key: &str| -> Result<&[f64], KittiError> {

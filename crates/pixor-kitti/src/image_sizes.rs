@@ -13,12 +13,19 @@ pub const DEFAULT_IMAGE_SIZE: (u32, u32) = (1242, 375);
 ///
 /// Fields are split on commas without quoting rules, so the three columns must not
 /// contain commas. Sizes must be positive integers and a frame may appear only once.
+///
+/// Refuses an unreadable file ([`KittiError::Io`]) and whatever [`parse_image_sizes`]
+/// refuses.
 pub fn read_image_sizes(path: &Path) -> Result<HashMap<String, (u32, u32)>, KittiError> {
     let text = std::fs::read_to_string(path).map_err(|e| KittiError::io(path, e))?;
     parse_image_sizes(&text, path)
 }
 
 /// Parses the text of an image sizes CSV; `path` only names the file in errors.
+///
+/// Refuses ([`KittiError::ImageSizes`], naming the line) a text without a header, a
+/// header lacking one of the three columns, a row too short to hold them, a size that
+/// is not a positive integer and a repeated frame. Blank lines are skipped.
 pub fn parse_image_sizes(
     text: &str,
     path: &Path,

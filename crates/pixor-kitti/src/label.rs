@@ -41,20 +41,27 @@ pub struct Label {
     pub alpha: f64,
     /// Image 2 box in pixels: left, top, right, bottom.
     pub bbox: [f64; 4],
+    /// Height of the 3D box, metres (`dimensions.h`).
     pub h: f64,
+    /// Width of the 3D box, metres (`dimensions.w`).
     pub w: f64,
+    /// Length of the 3D box, metres (`dimensions.l`), along its heading.
     pub l: f64,
     /// Bottom centre of the 3D box in rect camera coordinates, metres.
     pub location: [f64; 3],
     /// Rotation about the rect camera y axis (pointing down), in [-pi, pi].
     pub rotation_y: f64,
+    /// Detection confidence, higher is surer; `None` for ground truth.
     pub score: Option<f64>,
 }
 
 impl Label {
     /// Parses one label line; `path` and `line_no` (1-based) only name it in errors.
     ///
-    /// Numbers must be finite; `occluded` must be an integer.
+    /// Refuses a line of neither [`LABEL_FIELDS`] fields nor one more, the score
+    /// ([`KittiError::LabelFieldCount`]), and a number that is not finite or an `occluded`
+    /// that is not an integer ([`KittiError::LabelField`], naming the field). Ranges are
+    /// not checked.
     pub fn parse_line(line: &str, path: &Path, line_no: usize) -> Result<Label, KittiError> {
         let tokens: Vec<&str> = line.split_whitespace().collect();
         if tokens.len() != LABEL_FIELDS && tokens.len() != LABEL_FIELDS + 1 {
@@ -102,7 +109,8 @@ impl Label {
     ///
     /// Two decimals for every real field, as the KITTI devkit writes results; the score
     /// gets six so that detections keep their ranking for the precision-recall curve.
-    /// [`Label::parse_line`] reads the line back when `kind` is one token and all values are finite.
+    /// [`Label::parse_line`] reads the line back when `kind` is one token and all values
+    /// are finite.
     pub fn to_line(&self) -> String {
         let [left, top, right, bottom] = self.bbox;
         let [x, y, z] = self.location;
@@ -118,6 +126,9 @@ impl Label {
 }
 
 /// Reads every label of a `label_2` (or results) file, skipping blank lines.
+///
+/// Refuses an unreadable file ([`KittiError::Io`]) and stops at the first line
+/// [`Label::parse_line`] refuses.
 pub fn read_labels(path: &Path) -> Result<Vec<Label>, KittiError> {
     let text = std::fs::read_to_string(path).map_err(|e| KittiError::io(path, e))?;
     text.lines()

@@ -11,6 +11,8 @@
 //!
 //! Geometry is f64 throughout; only the stored point values are f32, as in the files.
 
+#![deny(missing_docs)]
+
 mod boxes;
 mod calib;
 mod error;

@@ -11,6 +11,10 @@ pub type Point = [f32; 4];
 pub const POINT_RECORD_BYTES: usize = 16;
 
 /// Reads a velodyne `.bin` file; see [`parse_velodyne`].
+///
+/// Refuses a file that cannot be read ([`KittiError::Io`]) or is not whole records
+/// ([`KittiError::VelodyneSize`]). Costs twice the file's size in memory: its bytes
+/// and the decoded points are held at once.
 pub fn read_velodyne(path: &Path) -> Result<Vec<Point>, KittiError> {
     let bytes = std::fs::read(path).map_err(|e| KittiError::io(path, e))?;
     parse_velodyne(&bytes, path)
@@ -19,7 +23,8 @@ pub fn read_velodyne(path: &Path) -> Result<Vec<Point>, KittiError> {
 /// Decodes the records of a velodyne file; `path` only names the file in errors.
 ///
 /// Values are returned exactly as stored: NaN or infinite coordinates are left for the
-/// voxelizer to reject, since only it knows its region of interest.
+/// voxelizer to reject, since only it knows its region of interest. Refuses a length
+/// that is not a multiple of [`POINT_RECORD_BYTES`] ([`KittiError::VelodyneSize`]).
 pub fn parse_velodyne(bytes: &[u8], path: &Path) -> Result<Vec<Point>, KittiError> {
     if !bytes.len().is_multiple_of(POINT_RECORD_BYTES) {
         return Err(KittiError::VelodyneSize {

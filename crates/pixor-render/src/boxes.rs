@@ -10,6 +10,7 @@ use crate::BevView;
 /// How one box is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stroke {
+    /// Colour of the outline and the heading mark.
     pub colour: Rgb<u8>,
     /// Line width in pixels.
     pub width: f64,

@@ -9,6 +9,7 @@ use crate::BevView;
 /// The left colour camera (image 2) of a frame: what part of the ground it sees.
 #[derive(Debug, Clone)]
 pub struct CameraView {
+    /// The frame's calibration: LiDAR to camera and the image 2 projection.
     pub calib: Calib,
     /// Image 2 size (width, height) in pixels.
     pub image_size: (u32, u32),
@@ -41,7 +42,8 @@ impl CameraView {
     }
 }
 
-/// Greys every pixel whose centre the camera does not see.
+/// Greys every pixel whose centre the camera does not see ([`CameraView::sees`]): one
+/// projection per pixel of the view.
 pub fn draw_out_of_view(image: &mut RgbImage, view: &BevView, camera: &CameraView) {
     let (width, height) = view.size();
     for row in 0..height {

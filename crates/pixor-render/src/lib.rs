@@ -15,6 +15,8 @@
 //! the bottom, one pixel per detector cell. Everything here is a pure function of its
 //! inputs; reading files and writing the PNG are the caller's.
 
+#![deny(missing_docs)]
+
 mod boxes;
 mod camera;
 pub mod palette;
@@ -39,8 +41,12 @@ pub const GROUND_TRUTH_WIDTH: f64 = 4.0;
 /// Line width of ground truth of other classes.
 pub const GROUND_TRUTH_OTHER_WIDTH: f64 = 2.0;
 
+/// What this crate refuses: only views that cannot be drawn.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
+    /// [`BevView::new`] was given a range that is not finite with min < max, a resolution
+    /// that is not positive, or a picture side outside 1..=[`MAX_SIDE`]; the reason says
+    /// which.
     #[error("invalid view: {0}")]
     InvalidView(String),
 }
@@ -48,6 +54,7 @@ pub enum RenderError {
 /// One labelled object in the LiDAR frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroundTruth {
+    /// The label's box on the LiDAR ground plane.
     pub bev: BevBox,
     /// A `Car` label (drawn strong) rather than another class (drawn lighter).
     pub is_car: bool,
@@ -58,7 +65,9 @@ pub struct GroundTruth {
 pub struct Scene<'a> {
     /// `[x, y, z, reflectance]` in the LiDAR frame, as in a velodyne file.
     pub points: &'a [[f32; 4]],
+    /// Detected boxes in the LiDAR frame, drawn red on top of everything.
     pub detections: &'a [BevBox],
+    /// Labelled objects, drawn blue under the detections.
     pub ground_truth: &'a [GroundTruth],
     /// Without a camera, no ground is greyed.
     pub camera: Option<&'a CameraView>,
@@ -71,6 +80,7 @@ pub const RING_SPACING_M: f64 = 10.0;
 /// How a scene is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderOptions {
+    /// What the grey of a point says; [`Shade::Height`] by default.
     pub shade: Shade,
     /// Metres between range circles; `None` for none.
     pub ring_spacing: Option<f64>,
@@ -86,6 +96,10 @@ impl Default for RenderOptions {
 }
 
 /// Draws `scene` over `view`; the picture is `view.size()` pixels.
+///
+/// Refuses nothing: what falls outside the view, invalid boxes and NaN points are left
+/// out. Costs one pass over the points and boxes, plus, with a camera, one projection
+/// per pixel.
 pub fn render_bev(scene: &Scene, view: &BevView, options: &RenderOptions) -> RgbImage {
     let (width, height) = view.size();
     let mut image = RgbImage::from_pixel(width, height, palette::BACKGROUND);

@@ -16,7 +16,9 @@ pub enum Shade {
     Intensity,
 }
 
-/// The shade value, 0..1, of a point `[x, y, z, reflectance]`.
+/// The shade value of a point `[x, y, z, reflectance]`: 0..1 for a height inside the
+/// view's z range or a reflectance in 0..1, unclamped otherwise
+/// ([`crate::palette::point_colour`] clamps).
 pub fn shade_value(point: &[f32; 4], view: &BevView, shade: Shade) -> f64 {
     match shade {
         Shade::Height => (f64::from(point[2]) - view.z[0]) / (view.z[1] - view.z[0]),
@@ -26,7 +28,8 @@ pub fn shade_value(point: &[f32; 4], view: &BevView, shade: Shade) -> f64 {
 
 /// Paints every point inside the view (x, y and z; NaN never is) in its pixel.
 ///
-/// Where several points share a pixel the highest wins, as seen from above.
+/// Where several points share a pixel the highest wins, as seen from above. Costs one
+/// pass over the points and a height buffer of 8 bytes per pixel of the view.
 pub fn draw_points(image: &mut RgbImage, points: &[[f32; 4]], view: &BevView, shade: Shade) {
     let (width, height) = view.size();
     let mut top_z = vec![f64::NEG_INFINITY; width as usize * height as usize];

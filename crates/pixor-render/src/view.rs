@@ -10,7 +10,9 @@ use crate::RenderError;
 /// cell at the same resolution: row 0 holds the largest x, column 0 the largest y.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BevView {
+    /// `[min, max)` along LiDAR x (forward), metres: the picture's rows.
     pub x: [f64; 2],
+    /// `[min, max)` along LiDAR y (left), metres: the picture's columns.
     pub y: [f64; 2],
     /// Heights shaded by [`crate::Shade::Height`]; points outside are not drawn.
     pub z: [f64; 2],
@@ -31,7 +33,9 @@ impl BevView {
     };
 
     /// A view after checking that its ranges are finite and non-empty and that the
-    /// picture it gives has a sensible size.
+    /// picture it gives has a sensible size: [`RenderError::InvalidView`] for a range
+    /// that is not finite with min < max, a resolution that is not positive and finite,
+    /// or a side that rounds to 0 or more than [`MAX_SIDE`] pixels.
     pub fn new(
         x: [f64; 2],
         y: [f64; 2],
@@ -96,7 +100,8 @@ impl BevView {
         Some((width - 1 - cell_y as u32, height - 1 - cell_x as u32))
     }
 
-    /// The LiDAR ground coordinates (x, y) of a pixel's centre.
+    /// The LiDAR ground coordinates (x, y) of a pixel's centre, for a pixel inside the
+    /// picture (past it the `u32` arithmetic can overflow).
     pub fn pixel_centre(&self, column: u32, row: u32) -> [f64; 2] {
         let (width, height) = self.size();
         [

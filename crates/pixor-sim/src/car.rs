@@ -9,9 +9,11 @@ use crate::math::Vec3;
 use crate::object::{LocalFrame, ObjectClass, SceneObject};
 use crate::sampling::clamped_normal;
 
-/// KITTI-like extents (metres): length, width, height ranges of `Car` labels.
+/// The KITTI-like range (min, max) of car lengths [`CarSpec::random`] draws, metres.
 pub const CAR_LENGTH: (f64, f64) = (3.2, 4.9);
+/// The KITTI-like range (min, max) of car widths [`CarSpec::random`] draws, metres.
 pub const CAR_WIDTH: (f64, f64) = (1.4, 1.9);
+/// The KITTI-like range (min, max) of car heights [`CarSpec::random`] draws, metres.
 pub const CAR_HEIGHT: (f64, f64) = (1.4, 1.7);
 
 /// Body style: where the greenhouse sits and how long the boot is.
@@ -23,14 +25,20 @@ pub struct CarStyle {
     pub boot: f64,
     /// Belt line (bottom of the windows) as a fraction of the height.
     pub belt: f64,
+    /// Albedo of the paint, 0..1 (see [`Material::albedo`]).
     pub paint_albedo: f64,
 }
 
+/// The size and style of one car; [`car`] builds it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CarSpec {
+    /// Length in metres, the label's `l`.
     pub length: f64,
+    /// Width in metres, the label's `w`.
     pub width: f64,
+    /// Height in metres, the label's `h`.
     pub height: f64,
+    /// Where the windows sit, and the paint.
     pub style: CarStyle,
 }
 
@@ -57,7 +65,9 @@ impl CarSpec {
     }
 }
 
-/// A car standing at `ground` (the LiDAR-frame point under its centre), heading `yaw`.
+/// A car standing at `ground` (the LiDAR-frame point under its centre), heading `yaw`,
+/// labelled with exactly `spec`'s box. `spec` is not checked: the parts are laid out for
+/// sizes in the `CAR_*` ranges.
 pub fn car(spec: &CarSpec, ground: Vec3, yaw: f64) -> SceneObject {
     let CarSpec {
         length: l,

@@ -117,7 +117,8 @@ fn kitti_number(value: f64) -> String {
     format!("{mantissa}e{sign}{:02}", exponent.abs())
 }
 
-/// The calib file every simulated frame gets.
+/// The calib file every simulated frame gets: the seven object-benchmark keys in
+/// KITTI's number format, then a blank line.
 pub fn calib_text() -> String {
     let mut text = String::new();
     for (key, values) in CALIBRATION {
@@ -128,7 +129,8 @@ pub fn calib_text() -> String {
     text
 }
 
-/// The calibration as pixor-kitti reads it back from [`calib_text`].
+/// The calibration as pixor-kitti reads it back from [`calib_text`]; parsed anew on each
+/// call.
 pub fn calib() -> Calib {
     Calib::parse(&calib_text(), Path::new("<simulated calib>"))
         .expect("the built-in calibration parses")
@@ -143,11 +145,13 @@ pub fn velodyne_bytes(points: &[Point]) -> Vec<u8> {
         .collect()
 }
 
+/// The `label_2` text of `labels`: one [`Label::to_line`] line each, newline-terminated.
 pub fn label_text(labels: &[Label]) -> String {
     labels.iter().map(|l| l.to_line() + "\n").collect()
 }
 
-/// `frame,width,height` for the named frames, read by `pixor_kitti::read_image_sizes`.
+/// `frame,width,height` for the named frames, each [`IMAGE_SIZE`], read by
+/// [`pixor_kitti::read_image_sizes`].
 pub fn image_sizes_csv<S: AsRef<str>>(frames: &[S]) -> String {
     let mut text = String::from("frame,width,height\n");
     for frame in frames {

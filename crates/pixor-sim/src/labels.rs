@@ -15,6 +15,7 @@ pub const OCCLUSION_THRESHOLDS: [f64; 2] = [0.1, 0.5];
 /// their box is known, but nothing in the sweep shows it.
 pub const MIN_LABEL_POINTS: u32 = 10;
 
+/// KITTI's occlusion code for an object's rays, by [`OCCLUSION_THRESHOLDS`].
 pub fn occlusion_level(rays: &ObjectRays) -> i32 {
     match rays.blocked_fraction() {
         None => pixor_kitti::OCCLUDED_UNKNOWN,
@@ -29,6 +30,9 @@ pub fn occlusion_level(rays: &ObjectRays) -> i32 {
 /// Objects outside image 2 are not labelled (as in KITTI, whose annotators labelled what
 /// the camera shows); those inside it with fewer than [`MIN_LABEL_POINTS`] returns
 /// become `DontCare` lines carrying only their 2D box.
+///
+/// `sweep` must be the sweep of `scene`: its [`Sweep::object_rays`] is indexed by scene
+/// object, and one shorter than `scene.objects` panics.
 pub fn label_sweep(
     scene: &Scene,
     sweep: &Sweep,

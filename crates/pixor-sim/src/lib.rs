@@ -14,11 +14,14 @@
 //! - [`label_sweep`] (`labels`): KITTI labels through pixor-kitti's
 //!   [`Calib::lidar_to_label`](pixor_kitti::Calib::lidar_to_label) (2D box, truncation, alpha)
 //!   with occlusion from blocked rays.
-//! - [`kitti_files`]: the bytes and texts of `velodyne/`, `label_2/`, `calib/` and the image sizes CSV.
+//! - [`kitti_files`]: the bytes and texts of `velodyne/`, `label_2/`, `calib/` and the image
+//!   sizes CSV.
 //!
 //! Everything is a function of `(seed, frame index)`: scenes draw from a per-frame
 //! ChaCha8 stream, sensor noise from a per-beam one, so frames are identical whatever the
 //! thread count or the order frames are made in.
+
+#![deny(missing_docs)]
 
 pub mod car;
 pub mod kitti_files;
@@ -51,14 +54,17 @@ use pixor_kitti::Label;
 /// One simulated frame: the scene, what the sensor returned, and the labels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimulatedFrame {
+    /// The generated street.
     pub scene: Scene,
+    /// What the sensor returned from it.
     pub sweep: Sweep,
     /// KITTI labels with the index of the scene object each describes.
     pub labels: Vec<(usize, Label)>,
 }
 
 impl SimulatedFrame {
-    /// The frame's files: velodyne `.bin` bytes, `label_2` text and `calib` text.
+    /// The frame's files: velodyne `.bin` bytes, `label_2` text and `calib` text. Copies
+    /// the sweep into bytes (16 per point).
     pub fn files(&self) -> FrameFiles {
         let labels: Vec<Label> = self.labels.iter().map(|(_, l)| l.clone()).collect();
         FrameFiles {
@@ -69,14 +75,22 @@ impl SimulatedFrame {
     }
 }
 
+/// The contents of one frame's KITTI files, as [`SimulatedFrame::files`] writes them.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FrameFiles {
+    /// `velodyne/*.bin`: little-endian float32 (x, y, z, reflectance) records.
     pub velodyne: Vec<u8>,
+    /// `label_2/*.txt`: one line per label, in the order of [`SimulatedFrame::labels`].
     pub label: String,
+    /// `calib/*.txt`: the same for every frame ([`kitti_files::calib_text`]).
     pub calib: String,
 }
 
 /// Frame `frame` of the data set `seed`, seen by the default sensor.
+///
+/// The same `(seed, frame)` gives the same frame on any thread count. Costs one scene
+/// generation, one [`cast_sweep`] (the bulk of the work, on the current rayon pool) and
+/// the labelling of the scene's road users.
 pub fn simulate_frame(seed: u64, frame: u64) -> SimulatedFrame {
     let scene = Scene::generate(&mut frame_rng(seed, frame));
     let sweep = cast_sweep(&scene, &Sensor::default(), seed, frame);

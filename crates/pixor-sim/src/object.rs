@@ -9,16 +9,22 @@ use crate::shapes::Shape;
 /// What an object is; the first three are labelled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ObjectClass {
+    /// A car, labelled `Car`.
     Car,
+    /// A person on foot, labelled `Pedestrian`.
     Pedestrian,
+    /// A rider and bicycle as one object, labelled `Cyclist`.
     Cyclist,
+    /// A building block.
     Building,
+    /// A tree, bush or hedge.
     Vegetation,
+    /// A street lamp or sign post.
     Pole,
 }
 
 impl ObjectClass {
-    /// The KITTI `type` of a labelled class.
+    /// The KITTI `type` of a labelled class; `None` for the others.
     pub fn kitti_type(self) -> Option<&'static str> {
         match self {
             ObjectClass::Car => Some("Car"),
@@ -29,15 +35,21 @@ impl ObjectClass {
     }
 }
 
+/// One primitive of an object and its surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Part {
+    /// The primitive, in the LiDAR frame.
     pub shape: Shape,
+    /// What its surface returns.
     pub material: Material,
 }
 
+/// Something a ray can hit: what it is, its parts and, for road users, its label box.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneObject {
+    /// What the object is.
     pub class: ObjectClass,
+    /// Its primitives, in the LiDAR frame.
     pub parts: Vec<Part>,
     /// The bounding box of all parts, for the cheap rejection test.
     pub aabb: Aabb,
@@ -48,11 +60,14 @@ pub struct SceneObject {
 /// An object's first hit: where, and the material of the part hit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectHit {
+    /// Where the ray meets the part.
     pub hit: SurfaceHit,
+    /// The part's material.
     pub material: Material,
 }
 
 impl SceneObject {
+    /// An object of these parts, its [`SceneObject::aabb`] computed from them.
     pub fn new(class: ObjectClass, parts: Vec<Part>, label_box: Option<LidarBox>) -> SceneObject {
         let aabb = parts
             .iter()
@@ -65,7 +80,8 @@ impl SceneObject {
         }
     }
 
-    /// The nearest part the ray meets; porous parts only when `include_porous`.
+    /// The nearest part the ray meets; porous parts only when `include_porous`. Tests
+    /// every part: callers reject with [`SceneObject::aabb`] first.
     pub fn intersect(&self, ray: &Ray, include_porous: bool) -> Option<ObjectHit> {
         let mut best: Option<ObjectHit> = None;
         for part in &self.parts {
@@ -88,12 +104,16 @@ impl SceneObject {
 /// Builds parts in an object's own frame (x along its heading, z up from its footprint
 /// centre on the ground) and places them in the LiDAR frame.
 pub struct LocalFrame {
+    /// The object's ground point, the local origin, in the LiDAR frame.
     pub origin: Vec3,
+    /// The object's heading: local +x, counter-clockwise from LiDAR +x.
     pub yaw: f64,
+    /// The parts built so far, already in the LiDAR frame.
     pub parts: Vec<Part>,
 }
 
 impl LocalFrame {
+    /// A frame at `origin` turned by `yaw`, with no parts yet.
     pub fn new(origin: Vec3, yaw: f64) -> LocalFrame {
         LocalFrame {
             origin,
@@ -123,6 +143,7 @@ impl LocalFrame {
     }
 
     /// A thin plate from local point `a` to `b` (in the x-z plane), `width` across y.
+    /// `a` and `b` must differ in x or z, or the plate's axes are NaN.
     pub fn plate(&mut self, a: Vec3, b: Vec3, width: f64, thickness: f64, material: Material) {
         let run = [b[0] - a[0], 0.0, b[2] - a[2]];
         let length = (run[0] * run[0] + run[2] * run[2]).sqrt();
@@ -176,6 +197,7 @@ impl LocalFrame {
         );
     }
 
+    /// Adds a part whose shape is already in the LiDAR frame.
     pub fn push(&mut self, shape: Shape, material: Material) {
         self.parts.push(Part { shape, material });
     }

@@ -94,6 +94,10 @@ struct BeamResult {
 
 /// Simulates one sweep of `sensor` in `scene`; the noise comes from `(seed, frame)` and
 /// is drawn per beam, so the result does not depend on the thread count.
+///
+/// Costs one ray per beam and firing (about 133k for the default sensor), each tested
+/// against the terrain and the objects of its 0.5° azimuth sector; beams run in parallel
+/// on the current rayon pool.
 pub fn cast_sweep(scene: &Scene, sensor: &Sensor, seed: u64, frame: u64) -> Sweep {
     let index = SectorIndex::new(scene);
     let beams: Vec<BeamResult> = (0..sensor.elevations.len())

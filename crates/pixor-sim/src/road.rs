@@ -7,11 +7,15 @@ pub struct Road {
     pub heading: f64,
     /// The sensor's lateral position on the road.
     pub sensor_lateral: f64,
+    /// Width of one lane, metres.
     pub lane_width: f64,
+    /// Lanes each way, on either side of the centre line.
     pub lanes_per_direction: usize,
     /// Parking strip between the outer lane and the curb, each side.
     pub parking_width: f64,
+    /// Height of the curbs above the road; the ground beyond them is raised as much.
     pub curb_height: f64,
+    /// Width beyond each curb of its stone strip and the concrete sidewalk; grass follows.
     pub sidewalk_width: f64,
 }
 

@@ -22,7 +22,8 @@ pub fn beam_rng(seed: u64, frame: u64, beam: usize) -> ChaCha8Rng {
     rng
 }
 
-/// A normal draw redrawn until it falls in `range` (clamped after 16 tries).
+/// A normal draw redrawn until it falls in `range` (clamped after 16 tries). Panics when
+/// `sd` is not finite or `range` is reversed.
 pub fn clamped_normal<R: Rng>(rng: &mut R, mean: f64, sd: f64, range: (f64, f64)) -> f64 {
     let normal = Normal::new(mean, sd).expect("finite mean and positive sd");
     let mut value = mean;

@@ -14,9 +14,12 @@ use crate::terrain::{Ripple, Road, Terrain};
 /// How far along the road (each way, metres) objects are placed.
 const SCENE_REACH: f64 = 85.0;
 
+/// A street: the ground and everything standing on it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
+    /// The ground, road included.
     pub terrain: Terrain,
+    /// Road users and scenery; sweeps and labels refer to them by index.
     pub objects: Vec<SceneObject>,
 }
 
@@ -32,6 +35,12 @@ impl Footprints {
 }
 
 impl Scene {
+    /// A scene drawn from `rng`: the same generator state gives the same scene.
+    ///
+    /// Road users, poles, trees and bushes are kept apart by footprint discs (the ego car
+    /// around the sensor among them); buildings and hedges, behind the sidewalks, are
+    /// placed without that check.
+    /// Cheap next to [`cast_sweep`](crate::cast_sweep): no ray is cast.
     pub fn generate<R: Rng>(rng: &mut R) -> Scene {
         let terrain = random_terrain(rng);
         let mut builder = SceneBuilder {

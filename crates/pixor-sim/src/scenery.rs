@@ -27,6 +27,7 @@ pub fn building<R: Rng>(
     SceneObject::new(ObjectClass::Building, frame.parts, None)
 }
 
+/// A tree on `ground`: a bark trunk under a porous, ellipsoidal crown.
 pub fn tree<R: Rng>(rng: &mut R, ground: Vec3) -> SceneObject {
     let trunk_height = rng.gen_range(1.8..3.5);
     let crown = [rng.gen_range(1.0..2.5), 0.0, rng.gen_range(1.2..3.0)];
@@ -45,6 +46,7 @@ pub fn tree<R: Rng>(rng: &mut R, ground: Vec3) -> SceneObject {
     SceneObject::new(ObjectClass::Vegetation, frame.parts, None)
 }
 
+/// A porous, ellipsoidal bush on `ground`.
 pub fn bush<R: Rng>(rng: &mut R, ground: Vec3) -> SceneObject {
     let radius = rng.gen_range(0.4..1.4);
     let height = rng.gen_range(0.4..1.2);
@@ -57,6 +59,7 @@ pub fn bush<R: Rng>(rng: &mut R, ground: Vec3) -> SceneObject {
     SceneObject::new(ObjectClass::Vegetation, frame.parts, None)
 }
 
+/// A porous hedge `length` long along `yaw`, centred on `ground`.
 pub fn hedge<R: Rng>(rng: &mut R, ground: Vec3, yaw: f64, length: f64) -> SceneObject {
     let height = rng.gen_range(0.8..2.0);
     let width = rng.gen_range(0.6..1.2);

@@ -34,10 +34,12 @@ pub struct Sensor {
     /// Dropout probability near the sensor, growing quadratically to
     /// `dropout_at_max_range` at `max_range`.
     pub dropout_near: f64,
+    /// Dropout probability at `max_range`.
     pub dropout_at_max_range: f64,
 }
 
 impl Default for Sensor {
+    /// KITTI's HDL-64E: [`beam_elevations`], 2084 firings, 2 to 120 m, 2 cm range noise.
     fn default() -> Self {
         Sensor {
             elevations: beam_elevations(),
@@ -65,7 +67,8 @@ pub fn beam_elevations() -> Vec<f64> {
 
 impl Sensor {
     /// The unit direction of beam `beam` at firing `step` (step 0 looks backwards, as a
-    /// KITTI sweep starts behind the car, and azimuth grows counter-clockwise).
+    /// KITTI sweep starts behind the car, and azimuth grows counter-clockwise). Panics
+    /// when `beam` is not below `elevations.len()`.
     pub fn direction(&self, beam: usize, step: usize) -> Vec3 {
         let azimuth = -std::f64::consts::PI
             + std::f64::consts::TAU * (step as f64 + 0.5) / self.azimuth_steps as f64;
@@ -77,6 +80,9 @@ impl Sensor {
 
     /// The measured (range, reflectance) of a surface at true distance `t`, or `None`
     /// for a dropout. `cos_incidence` is |cos| of the angle between ray and normal.
+    ///
+    /// `None` without drawing when `t` is outside `min_range..=max_range`; otherwise the
+    /// draws are made before the dropout is decided, so a dropout consumes them too.
     pub fn measure<R: Rng>(
         &self,
         t: f64,

@@ -10,23 +10,36 @@ const T_EPSILON: f64 = 1e-9;
 pub enum Shape {
     /// A box with orthonormal `axes` and `half` extents along them.
     Box {
+        /// The box's centre.
         centre: Vec3,
+        /// Its orthonormal axes.
         axes: [Vec3; 3],
+        /// Half its extent along each axis.
         half: Vec3,
     },
     /// A capped cylinder around the unit `axis` through `centre`, `half_length` each way.
     Cylinder {
+        /// The middle of the axis segment.
         centre: Vec3,
+        /// The axis, of unit length.
         axis: Vec3,
+        /// The cylinder's radius.
         radius: f64,
+        /// Half its length along `axis`.
         half_length: f64,
     },
     /// An axis-aligned ellipsoid with semi-axes `radii`.
-    Ellipsoid { centre: Vec3, radii: Vec3 },
+    Ellipsoid {
+        /// The ellipsoid's centre.
+        centre: Vec3,
+        /// Semi-axes along x, y and z.
+        radii: Vec3,
+    },
 }
 
 impl Shape {
-    /// A box standing on its bottom face, turned by `yaw` about z.
+    /// A box standing on its bottom face, turned by `yaw` about z; `size` is (length
+    /// along the heading, width, height).
     pub fn upright_box(bottom_centre: Vec3, size: Vec3, yaw: f64) -> Shape {
         let (sin, cos) = yaw.sin_cos();
         Shape::Box {
@@ -46,7 +59,8 @@ impl Shape {
         }
     }
 
-    /// The first surface the ray crosses at t > 0, with the outward normal there.
+    /// The first surface the ray crosses at t > 0, with the outward normal there. A ray
+    /// starting inside the shape meets nothing (the sensor is never inside a shape).
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
         match *self {
             Shape::Box { centre, axes, half } => intersect_box(ray, centre, &axes, half),
@@ -60,6 +74,7 @@ impl Shape {
         }
     }
 
+    /// The tightest axis-aligned box around the shape.
     pub fn aabb(&self) -> Aabb {
         let reach: Vec3 = match *self {
             Shape::Box { axes, half, .. } => {

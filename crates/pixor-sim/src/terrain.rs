@@ -9,16 +9,23 @@ use crate::sensor::MOUNT_HEIGHT;
 /// Height ripple `amplitude · (sin(wave · (x, y) + phase) - sin(phase))`: zero under the sensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ripple {
+    /// Height amplitude, metres.
     pub amplitude: f64,
+    /// Wave vector, radians per metre along x and y (2π over the wavelength).
     pub wave: [f64; 2],
+    /// Phase at the sensor's foot, radians.
     pub phase: f64,
 }
 
+/// The ground of a scene: a sloped plane with ripples, the road, curbs and raised sides.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Terrain {
     /// dz/dx and dz/dy of the ground plane.
     pub slope: [f64; 2],
+    /// Ripples added to the plane. Their wavelengths should be well over twice the
+    /// marching step of [`Terrain::intersect`] (0.4 m), or a crossing can be stepped over.
     pub ripples: Vec<Ripple>,
+    /// The road; the ground beyond its curbs is raised by `curb_height`.
     pub road: Road,
 }
 
@@ -165,7 +172,12 @@ impl Terrain {
         })
     }
 
-    /// The ray's first hit on road, curb face or raised ground within `t_max`, with its material.
+    /// The ray's first hit on road, curb face or raised ground within `t_max`, with its
+    /// material; `None` when the ray meets no ground that near (e.g. when it points up).
+    ///
+    /// Costs, per level (road and raised ground), a march in 0.4 m steps over the span
+    /// of the ray the ripples can reach, then at most 30 Newton steps; a ray that starts
+    /// on the road and lands on it skips the raised level.
     pub fn intersect(&self, ray: &Ray, t_max: f64) -> Option<(SurfaceHit, Material)> {
         let road = &self.road;
         let half_width = road.half_width();

@@ -12,23 +12,32 @@ pub const CENTRE_TOL_M: f64 = 1e-3;
 /// At most this many unmatched boxes are listed per side.
 pub const LISTED_BOXES: usize = 5;
 
+/// A final box with its score, as both pipelines give it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ScoredBox {
+    /// The box, LiDAR frame.
     pub bbox: BevBoxData,
+    /// The box's score, a probability.
     pub score: f64,
 }
 
 /// A box as the report prints it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct BevBoxData {
+    /// Centre x, metres.
     pub x: f64,
+    /// Centre y, metres.
     pub y: f64,
+    /// Heading in radians, counter-clockwise from +x.
     pub yaw: f64,
+    /// Width across the heading, metres.
     pub w: f64,
+    /// Length along the heading, metres.
     pub l: f64,
 }
 
 impl ScoredBox {
+    /// The box `b` with `score`, unchecked.
     pub fn new(b: BevBox, score: f64) -> Self {
         ScoredBox {
             bbox: BevBoxData {
@@ -57,14 +66,19 @@ impl ScoredBox {
 /// One pipeline's output: the boxes NMS kept, and the candidates it chose among.
 #[derive(Debug, Clone, Copy)]
 pub struct BoxSets<'a> {
+    /// The final boxes, the ones compared.
     pub kept: &'a [ScoredBox],
+    /// Every box given to NMS: a box one side kept and the other never proposed is a
+    /// real difference.
     pub candidates: &'a [ScoredBox],
 }
 
 /// The decisions both pipelines took with the same thresholds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Decisions {
+    /// The score threshold both pipelines applied before NMS.
     pub score_threshold: f64,
+    /// The IoU above which NMS suppressed the lower-scoring of two boxes.
     pub nms_iou: f64,
     /// The most candidates NMS is given; the lowest of a full list is a second threshold.
     pub pre_nms_top_k: usize,
@@ -86,22 +100,32 @@ impl Decisions {
     }
 }
 
+/// The detection stage's verdict.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DetectionsReport {
+    /// Boxes we kept.
     pub ours: usize,
+    /// Boxes the reference kept.
     pub reference: usize,
+    /// Pairs matched one to one at IoU ≥ [`MATCH_IOU`].
     pub matched: usize,
     /// Lowest IoU among matched pairs (1 when none matched).
     pub worst_iou: f64,
+    /// Largest score difference among matched pairs (0 when none matched).
     pub max_score_diff: f64,
+    /// Largest BEV centre distance among matched pairs, metres (0 when none matched).
     pub max_centre_diff_m: f64,
     /// Unmatched boxes that a difference within tolerance explains (see
     /// [`compare_detections`]); they do not fail the stage.
     pub ambiguous_ours: usize,
+    /// The same for the reference's unmatched boxes.
     pub ambiguous_reference: usize,
-    /// Unmatched boxes nothing explains, the first few of each side.
+    /// Our unmatched boxes nothing explains, the first [`LISTED_BOXES`] in our order.
     pub unexplained_ours: Vec<ScoredBox>,
+    /// The same for the reference's, in its order.
     pub unexplained_reference: Vec<ScoredBox>,
+    /// The verdict: no unexplained box and matched pairs within [`SCORE_TOL`] and
+    /// [`CENTRE_TOL_M`].
     pub ok: bool,
 }
 
@@ -177,9 +201,22 @@ fn explain(
     (ours_ok, theirs_ok)
 }
 
+/// Compares the kept boxes of two pipelines that ran with the same `decisions`.
+///
 /// Matches greedily by descending IoU, each box at most once, pairs below
 /// [`MATCH_IOU`] never. Greedy is exact here: at IoU ≥ 0.99 a box can overlap
 /// another candidate that much only if NMS let two near-duplicates through.
+///
+/// An unmatched box is ambiguous, and does not fail the stage, when a score difference
+/// within [`SCORE_TOL`] could have decided its fate: its score is that close to the floor
+/// (the threshold, or the lowest candidate of a list the top-k cut filled), or it was
+/// among the other side's candidates and is linked, through unmatched boxes of the two
+/// sides overlapping above `nms_iou`, to a box that close to the floor or to such an
+/// overlapping pair whose scores are that close.
+///
+/// Never fails: every difference is in the report. Computes the IoU of every pair of
+/// kept boxes, and of every unmatched box with the other side's unmatched boxes and
+/// candidates: quadratic in the box counts, which NMS keeps small.
 pub fn compare_detections(
     ours_sets: BoxSets,
     reference_sets: BoxSets,

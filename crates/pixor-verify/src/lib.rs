@@ -17,6 +17,8 @@
 //! as a table or as JSON. This crate knows nothing of runtimes or files: it compares
 //! slices and boxes that its callers computed.
 
+#![deny(missing_docs)]
+
 pub mod detections;
 pub mod maps;
 pub mod voxels;

@@ -8,13 +8,17 @@ use serde::Serialize;
 /// for the ~40 layers of the paper network and is still far below anything that
 /// moves a box (a reg error of 1e-4 σ is well under a millimetre).
 pub const RTOL: f32 = 1e-4;
+/// The absolute part of the tolerance, so that a map of zeros still allows rounding.
 pub const ATOL: f32 = 1e-5;
 
+/// One map's verdict.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MapReport {
+    /// The map's name as given (`cls`, `reg`).
     pub name: String,
-    /// max |reference|.
+    /// max |reference| over its finite values.
     pub scale: f32,
+    /// max |ours − reference| over the elements finite on both sides.
     pub max_abs_diff: f32,
     /// max_abs_diff / scale (0 when the scale is 0).
     pub max_rel_diff: f32,
@@ -22,11 +26,19 @@ pub struct MapReport {
     pub worst_index: usize,
     /// Elements where either side is NaN or infinite while the other is not the same.
     pub non_finite_mismatches: usize,
+    /// The bound applied to `max_abs_diff`: [`ATOL`] + [`RTOL`] × `scale`.
     pub tolerance: f32,
+    /// Set when the maps' lengths differ; nothing else is compared then.
     pub shape_error: Option<String>,
+    /// The verdict: lengths agree, no non-finite mismatch, `max_abs_diff` ≤ `tolerance`.
     pub ok: bool,
 }
 
+/// Compares `ours` with `reference` element-wise under the rule of [`RTOL`], the scale
+/// taken over the reference's finite values; non-finite values must match bit for bit.
+///
+/// Never fails: a length mismatch gives a report with `shape_error` set and `ok` false.
+/// Two passes over the maps.
 pub fn compare_map(name: &str, ours: &[f32], reference: &[f32]) -> MapReport {
     let mut report = MapReport {
         name: name.to_string(),

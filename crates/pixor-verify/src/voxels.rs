@@ -8,27 +8,38 @@ pub const LISTED_CELLS: usize = 10;
 /// One cell where the tensors differ.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CellDifference {
+    /// Channel (C index).
     pub channel: usize,
+    /// Row (H index).
     pub row: usize,
+    /// Column (W index).
     pub col: usize,
+    /// Our value.
     pub ours: f32,
+    /// The reference's value.
     pub reference: f32,
 }
 
+/// The voxel stage's verdict.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VoxelReport {
     /// Cells compared (C × H × W); 0 when the shapes disagree.
     pub cells: usize,
+    /// Cells whose bits differ, all of them counted.
     pub differing: usize,
     /// The first [`LISTED_CELLS`] differing cells in memory order.
     pub first_differences: Vec<CellDifference>,
     /// Set when the tensors cannot be compared at all.
     pub shape_error: Option<String>,
+    /// The verdict: shapes agree and no cell differs.
     pub ok: bool,
 }
 
 /// Compares `ours` with `reference`, both laid out as `shape` = (1, C, H, W).
 /// Bit equality, so −0.0 ≠ 0.0 and NaN = NaN of the same payload.
+///
+/// Never fails: slices whose lengths do not match `shape` give a report with
+/// `shape_error` set and `ok` false. One pass over the cells.
 pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> VoxelReport {
     let cells = shape.iter().product::<usize>();
     if ours.len() != cells || reference.len() != cells {

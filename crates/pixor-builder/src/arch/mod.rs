@@ -10,11 +10,17 @@ use crate::BuildError;
 
 /// Name of the network input.
 pub const INPUT: &str = "bev";
-/// Names of the network outputs: score probabilities and normalized geometry.
+/// Name of the score output: one channel of probabilities per output cell.
 pub const OUTPUT_CLS: &str = "cls";
+/// Name of the geometry output: the [`pixor_config::REG_CHANNELS`] regression targets,
+/// normalized by the configuration's target statistics.
 pub const OUTPUT_REG: &str = "reg";
 
 /// Builds the network of `profile` with weights initialized from `seed`.
+///
+/// Refuses ([`BuildError::Shape`]) layers that do not fit together, a network past the
+/// builder's caps, and a score output that is not the input at [`OUTPUT_STRIDE`].
+/// Allocates and initializes every parameter.
 pub fn build(profile: &Profile, seed: u64) -> Result<Graph, BuildError> {
     let config = profile.detector_config();
     let mut b = GraphBuilder::new(seed);

@@ -20,12 +20,16 @@ pub(crate) use devkit::get_thresholds;
 /// The devkit's difficulty levels, in its order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Difficulty {
+    /// Boxes at least 40 px high, fully visible, truncated at most 15 %.
     Easy,
+    /// Boxes at least 25 px high, at most partly occluded, truncated at most 30 %.
     Moderate,
+    /// Boxes at least 25 px high, at most largely occluded, truncated at most 50 %.
     Hard,
 }
 
 impl Difficulty {
+    /// Every level, in the order of [`KittiResult`]'s arrays.
     pub const ALL: [Difficulty; 3] = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
 
     /// Minimum 2D box height (px), maximum occlusion level and maximum truncation.
@@ -56,6 +60,7 @@ pub struct KittiOptions {
 pub struct KittiResult {
     /// Per difficulty; `None` where no ground truth qualifies (the devkit prints 0).
     pub r11: [Option<f64>; 3],
+    /// The same at the 40 recall points of R40.
     pub r40: [Option<f64>; 3],
     /// Ground truths that count for recall, per difficulty.
     pub ground_truth: [usize; 3],
@@ -106,8 +111,11 @@ struct KittiFrame<'a> {
 
 /// Evaluates Car BEV AP at every difficulty.
 ///
-/// An error only when the frames' overlapping pairs exceed the memory bound
-/// ([`crate::overlaps::MAX_PAIRS`]).
+/// The only error is [`EvalError::Invalid`], when more than 2^25 detection–ground truth
+/// pairs over all frames overlap by IoU above [`MIN_OVERLAP`] (boxes stacked by the
+/// thousand): the pairs are kept in memory, so their number is bounded. Each difficulty
+/// runs the devkit's assignment over all frames twice for recall and once per sampled
+/// threshold (up to 11 + 41 times), each run reading only those pairs.
 pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiResult, EvalError> {
     let mut budget = PairBudget::new();
     let prepared: Vec<KittiFrame> = frames
