@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command (README): sets up the Python verification environment if it is
-# missing, then runs every Rust and Python test with the references required.
+# missing, runs every Rust and Python test with the references required, and ends with
+# the list of checks this host could not run (an instruction set it lacks).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import onnx, onnxruntime, numpy, shapely" 2>/dev/null; then
@@ -8,10 +9,10 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import onnx, onnxruntime,
     .venv/bin/pip install --quiet --disable-pip-version-check -r tools/requirements.txt
 fi
 export PIXOR_REQUIRE_PYTHON=1
+# Every skipped check appends a line here (pixor_testkit::skip); PIXOR_REQUIRE_ISA
+# (e.g. avx512,avx2) turns a skip of the instruction sets it names into a failure.
+PIXOR_SKIP_LOG="$(mktemp)"
+export PIXOR_SKIP_LOG
+trap 'rm -f "$PIXOR_SKIP_LOG"' EXIT
 cargo test --workspace --locked
-# The voxelizer's path is chosen once a process: run its whole-frame tests again on the
-# SSE4.1 and the portable paths, which CPUs without AVX-512 (or not x86) take
-# (--workspace, as above: the same features, so nothing is built again).
-for simd in sse4.1 none; do
-    PIXOR_VOXELIZE_SIMD=$simd cargo test --workspace --locked --test voxelize_reference --test voxelize_props
-done
+bash tools/skipped.sh "$PIXOR_SKIP_LOG"

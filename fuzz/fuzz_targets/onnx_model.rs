@@ -1,4 +1,4 @@
-//! Exported models: `pixor_runtime::model::check_bytes` (ONNX protobuf, `pixor.config`,
+//! Exported models: `pixor_runtime::read_model_config` (ONNX protobuf, `pixor.config`,
 //! declared input and outputs: what every backend checks before running a model) and
 //! `pixor_builder::onnx_read` with the summary `pixor inspect` prints, on the same bytes.
 #![no_main]
@@ -11,11 +11,8 @@ use pixor_fuzz::{assert_names, trace};
 
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz/model.onnx");
-    let checked = pixor_runtime::model::check_bytes(data, path);
-    trace(
-        "check_bytes",
-        &checked.as_ref().map(|(config, _)| &config.profile),
-    );
+    let checked = pixor_runtime::read_model_config(data, &path.display().to_string());
+    trace("read_model_config", &checked.as_ref().map(|config| &config.profile));
     if let Err(e) = &checked {
         assert_names(&e.to_string(), path);
     }
@@ -34,7 +31,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok((graph, config)) = read {
         let summary = inspect::summarize(&graph, &config);
         let _ = summary.to_text(true);
-        if let Ok((runtime_config, _)) = &checked {
+        if let Ok(runtime_config) = &checked {
             assert_eq!(runtime_config, &config);
         }
     }

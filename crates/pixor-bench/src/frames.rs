@@ -65,5 +65,8 @@ pub fn one_frame(given: Option<&Path>) -> anyhow::Result<Frame> {
 pub fn model_config(model: &Path) -> anyhow::Result<DetectorConfig> {
     let bytes =
         std::fs::read(model).with_context(|| format!("reading the model {}", model.display()))?;
-    Ok(pixor_runtime::model::check_bytes(&bytes, model)?.0)
+    Ok(pixor_runtime::read_model_config(
+        &bytes,
+        &model.display().to_string(),
+    )?)
 }

@@ -8,7 +8,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use pixor_runtime::{Backend, Detector, DetectorOptions};
+use pixor_runtime::{Backend, Detector, DetectorOptions, Kernels};
 
 use crate::frames::one_frame;
 use crate::stats::{fmt_ms, verdict, Summary};
@@ -33,6 +33,10 @@ pub struct NetworkArgs {
     /// onnxruntime shared library; default: $ORT_DYLIB_PATH or the venv's wheel.
     #[arg(long)]
     ort_lib: Option<PathBuf>,
+    /// The runtime's kernel path on the tract side: auto, avx512, avx2, neon or portable
+    /// (onnxruntime picks its own from the CPU and cannot be capped).
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<Kernels>())]
+    kernels: Kernels,
     /// Measure the single thread count given and print its row as JSON (the child's mode).
     #[arg(long, hide = true)]
     one_count: bool,
@@ -41,6 +45,8 @@ pub struct NetworkArgs {
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Row {
     threads: usize,
+    /// The tract side's kernel path, resolved.
+    kernels: String,
     frame: String,
     tract: Summary,
     ort: Summary,
@@ -50,11 +56,10 @@ struct Row {
 
 fn load(args: &NetworkArgs, threads: usize, backend: Backend) -> anyhow::Result<Detector> {
     let name = backend.name();
-    let options = DetectorOptions {
-        threads,
-        backend,
-        ..Default::default()
-    };
+    let options = DetectorOptions::default()
+        .with_threads(threads)
+        .with_backend(backend)
+        .with_kernels(args.kernels);
     Detector::load(&args.model, &options)
         .with_context(|| format!("loading {} on {name}", args.model.display()))
 }
@@ -92,6 +97,7 @@ fn measure(args: &NetworkArgs, threads: usize, library: PathBuf) -> anyhow::Resu
     }
     Ok(Row {
         threads,
+        kernels: tract.kernels().name().to_string(),
         frame: frame.name,
         tract: Summary::of_durations(&tract_times).context("no tract timings")?,
         ort: Summary::of_durations(&ort_times).context("no onnxruntime timings")?,
@@ -118,6 +124,7 @@ fn measure_in_child(
         .arg(args.runs.to_string())
         .arg("--warmup")
         .arg(args.warmup.to_string());
+    command.arg("--kernels").arg(args.kernels.name());
     command.arg("--ort-lib").arg(library).arg("--one-count");
     if let Some(frame) = &args.frame {
         command.arg("--frame").arg(frame);
@@ -160,11 +167,12 @@ pub fn run(args: NetworkArgs) -> anyhow::Result<()> {
         .collect::<anyhow::Result<Vec<_>>>()?;
 
     println!(
-        "network: {} on frame {} ({} timed runs after {} warm-up, backends alternating, one process per thread count)",
+        "network: {} on frame {} ({} timed runs after {} warm-up, backends alternating, one process per thread count; tract side on the {} kernels)",
         args.model.display(),
         rows[0].frame,
         args.runs,
-        args.warmup
+        args.warmup,
+        rows[0].kernels
     );
     println!("medians in ms [min–max]");
     println!(
@@ -189,11 +197,12 @@ pub fn run(args: NetworkArgs) -> anyhow::Result<()> {
             row.max_diff
         );
     }
-    if let Some(row) = rows.iter().find(|r| r.threads == 2) {
+    for row in &rows {
         let r = row.tract.median_ms / row.ort.median_ms;
         println!(
-            "goal tract within 1.5× of onnxruntime at 2 threads: {} ({r:.2}×)",
-            verdict(r <= 1.5)
+            "goal tract at most 0.9× onnxruntime's time at {} thread(s): {} ({r:.2}×)",
+            row.threads,
+            verdict(r <= 0.9)
         );
     }
     Ok(())

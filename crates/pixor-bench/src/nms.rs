@@ -71,12 +71,10 @@ impl CandidateSet {
 /// The real frame's candidates: every cell scores above 0, so NMS gets the model's top k.
 fn frame_candidates(args: &NmsArgs) -> anyhow::Result<CandidateSet> {
     let frame = one_frame(args.frame.as_deref())?;
-    let options = DetectorOptions {
-        threads: args.threads,
-        backend: Backend::Tract,
-        score_threshold: Some(0.0),
-        ..Default::default()
-    };
+    let options = DetectorOptions::default()
+        .with_threads(args.threads)
+        .with_backend(Backend::Tract)
+        .with_score_threshold(0.0);
     let mut detector = Detector::load(&args.model, &options)?;
     detector
         .detect(&frame.points)

@@ -1,17 +1,16 @@
-//! `profile`: where tract's time goes, node by node, on the plain exported graph.
+//! `profile`: where the network's time goes, node by node, as the detector runs it.
 //!
-//! Runs the whole graph (no sparse stem) on a voxelized real frame and times each
-//! node's evaluation, then groups the nodes by operator and by name prefix (layer).
-//! Timed evaluation reads 10–20% above a clean run: use the shares, not the sums.
+//! Voxelizes a real frame and times each node's evaluation over several runs (the sparse
+//! stem as one node ahead of tract's plan), then groups the nodes by operator. With
+//! `--plain-graph` it profiles the exported graph as it is. Timed evaluation reads
+//! above a clean run: use the shares, not the sums.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
-use pixor_runtime::voxelize::Voxelizer;
-use tract_onnx::prelude::*;
-use tract_onnx::tract_core::plan::{eval, SimpleState};
+use pixor_runtime::{Detector, DetectorOptions, GraphMode, Kernels};
 
 use crate::frames::one_frame;
 
@@ -23,7 +22,7 @@ pub struct ProfileArgs {
     /// The input frame; default: the first sweep in the shared KITTI velodyne/ folder.
     #[arg(long)]
     frame: Option<PathBuf>,
-    /// Threads for tract's matrix products.
+    /// Threads of the detector's pool.
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Timed runs (after one warm-up); per node, the median is kept.
@@ -32,104 +31,75 @@ pub struct ProfileArgs {
     /// Rows of the per-node table.
     #[arg(long, default_value_t = 25)]
     top: usize,
-    /// Profile the graph with its convolution units replaced by the runtime's fused
-    /// nodes, as the detector runs it.
+    /// Profile the exported graph as it is, without the sparse stem and the fused units.
     #[arg(long)]
-    fused: bool,
+    plain_graph: bool,
+    /// The runtime's kernel path: auto, avx512, avx2, neon or portable.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<Kernels>())]
+    kernels: Kernels,
 }
 
 pub fn run(args: ProfileArgs) -> anyhow::Result<()> {
-    let (config, plan) = if args.fused {
-        pixor_runtime::model::load_with_fused_convs(&args.model)?
+    let graph = if args.plain_graph {
+        GraphMode::AsExported
     } else {
-        pixor_runtime::model::load(&args.model)?
+        GraphMode::Optimized
     };
+    let options = DetectorOptions::default()
+        .with_threads(args.threads)
+        .with_graph(graph)
+        .with_kernels(args.kernels);
+    let mut detector = Detector::load(&args.model, &options)?;
     let frame = one_frame(args.frame.as_deref())?;
-    let mut voxelizer = Voxelizer::new(&config)?;
-    let mut bev = vec![0.0f32; voxelizer.tensor_len()];
-    voxelizer.voxelize(&frame.points, &mut bev)?;
-    let input: TValue = Tensor::from_shape(&config.input_shape, &bev)?.into();
-
-    let executor = if args.threads > 1 {
-        tract_linalg::multithread::Executor::multithread(args.threads)
-    } else {
-        tract_linalg::multithread::Executor::SingleThread
-    };
-    let mut per_node: HashMap<usize, Vec<Duration>> = HashMap::new();
-    let mut totals = Vec::new();
-    for pass in 0..=args.runs {
-        let mut state = SimpleState::new(&plan)?;
-        let mut times: Vec<(usize, Duration)> = Vec::new();
-        let start = Instant::now();
-        tract_linalg::multithread::multithread_tract_scope(executor.clone(), || {
-            state.run_plan_with_eval(tvec![input.clone()], |session, op_state, node, inputs| {
-                let t = Instant::now();
-                let out = eval(session, op_state, node, inputs);
-                times.push((node.id, t.elapsed()));
-                out
-            })
-        })
-        .context("running the plan")?;
-        if pass > 0 {
-            totals.push(start.elapsed());
-            for (id, d) in times {
-                per_node.entry(id).or_default().push(d);
-            }
-        }
+    let mut profile = detector
+        .profile_network(&frame.points, args.runs + 1)
+        .with_context(|| frame.path.display().to_string())?;
+    // The first run warms the caches up: dropped.
+    for node in &mut profile.nodes {
+        node.times.remove(0);
     }
-    let median = |v: &mut Vec<Duration>| {
-        v.sort();
-        v[v.len() / 2]
-    };
-    let total = median(&mut totals);
-    let model = plan.model();
-    let mut rows: Vec<(Duration, usize)> = per_node
-        .iter_mut()
-        .map(|(&id, v)| (median(v), id))
-        .collect();
-    rows.sort_by_key(|r| std::cmp::Reverse(r.0));
+    profile.totals.remove(0);
+    let total = profile.median_total();
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    let share = |d: Duration| 100.0 * d.as_secs_f64() / total.as_secs_f64();
     println!(
-        "profile: {} on frame {}, {} thread(s), median of {} runs: {:.0} ms",
+        "profile: {} on frame {}, {} thread(s), {} kernels, {:?} graph, median of {} runs: {:.0} ms",
         args.model.display(),
         frame.name,
         args.threads,
+        detector.kernels(),
+        graph,
         args.runs,
         ms(total)
     );
+    let mut rows: Vec<(Duration, usize)> = profile
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.median(), i))
+        .collect();
+    rows.sort_by_key(|r| std::cmp::Reverse(r.0));
     println!("{:>9} {:>6}  {:<40} op", "ms", "share", "node");
-    for &(d, id) in rows.iter().take(args.top) {
-        let node = model.node(id);
-        let op = format!("{}", node.op.name());
-        let info = node
-            .op
-            .info()
-            .ok()
-            .map(|i| i.join("; "))
-            .unwrap_or_default();
+    for &(d, i) in rows.iter().take(args.top) {
+        let node = &profile.nodes[i];
+        let info: String = node.info.chars().take(600).collect();
         println!(
-            "{:>9.1} {:>5.1}%  {:<40} {op} {}",
+            "{:>9.1} {:>5.1}%  {:<40} {} {info}",
             ms(d),
-            100.0 * d.as_secs_f64() / total.as_secs_f64(),
+            share(d),
             node.name,
-            info.chars().take(600).collect::<String>()
+            node.op
         );
     }
-    let mut by_op: HashMap<String, Duration> = HashMap::new();
-    for &(d, id) in &rows {
-        *by_op
-            .entry(model.node(id).op.name().to_string())
-            .or_default() += d;
+    let mut by_op: HashMap<&str, Duration> = HashMap::new();
+    for &(d, i) in &rows {
+        *by_op.entry(profile.nodes[i].op.as_str()).or_default() += d;
     }
     let mut by_op: Vec<_> = by_op.into_iter().collect();
     by_op.sort_by_key(|o| std::cmp::Reverse(o.1));
     println!("\nby operator:");
     for (op, d) in by_op.iter().take(12) {
-        println!(
-            "{:>9.1} {:>5.1}%  {op}",
-            ms(*d),
-            100.0 * d.as_secs_f64() / total.as_secs_f64()
-        );
+        println!("{:>9.1} {:>5.1}%  {op}", ms(*d), share(*d));
     }
     Ok(())
 }

@@ -71,8 +71,8 @@ impl NumpySetting {
         value: None,
     };
     /// numpy asks the kernel for huge pages for large arrays by default; where the kernel
-    /// must compact memory to find them a call can take 10× longer, and without them the
-    /// 85 MB tensor's first touches were faster here too (measured 2026-12-14).
+    /// must compact memory to find them a call can take many times longer, and without
+    /// them the 85 MB tensor's first touches were faster too (BENCHMARKS.md).
     pub const NO_HUGE_PAGES: NumpySetting = NumpySetting {
         name: "NUMPY_MADVISE_HUGEPAGE=0",
         variable: "NUMPY_MADVISE_HUGEPAGE",

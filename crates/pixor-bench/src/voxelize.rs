@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use pixor_runtime::voxelize::{VoxelStats, Voxelizer};
+use pixor_runtime::{Kernels, VoxelStats, Voxelizer};
 
 use crate::frames::{frame_paths, model_config, read_frames};
 use crate::reference::{self, NumpySetting, ReferenceItem, ReferenceVoxelStats};
@@ -35,6 +35,9 @@ pub struct VoxelizeArgs {
     /// Python interpreter with numpy; default: the workspace .venv.
     #[arg(long)]
     python: Option<PathBuf>,
+    /// The classification's kernel path: auto, avx512, avx2, neon or portable.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<Kernels>())]
+    kernels: Kernels,
 }
 
 struct FrameTimes {
@@ -59,8 +62,8 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         .context("starting the voxelizer's threads")?;
     let config = model_config(&args.model)?;
     let frames = read_frames(&frame_paths(&args.frames)?)?;
-    let mut voxelizer = Voxelizer::new(&config)?;
-    let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+    let mut voxelizer = Voxelizer::new(&config, args.kernels)?;
+    let mut bev = voxelizer.tensor()?;
     let mut times: Vec<FrameTimes> = frames
         .iter()
         .map(|_| FrameTimes {
@@ -104,7 +107,7 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
                     (stats, start.elapsed())
                 });
                 t.stats = stats.with_context(|| frame.path.display().to_string())?;
-                std::hint::black_box(&bev);
+                std::hint::black_box(bev.as_slice());
                 if pass >= warmup {
                     t.rust.push(rust);
                 }
@@ -202,7 +205,7 @@ pub fn run(args: VoxelizeArgs) -> anyhow::Result<()> {
         voxelizer.tensor_len() as f64 / 1e6,
         frames.len(),
         threads,
-        pixor_runtime::voxelize::classification_path(),
+        voxelizer.kernels(),
         args.runs,
         args.reference_runs,
     );

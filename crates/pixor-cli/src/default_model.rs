@@ -21,7 +21,7 @@ pub fn load_detector(
 ) -> Result<Detector, RuntimeError> {
     match model {
         Some(path) => Detector::load(path, options),
-        None => Detector::from_bytes(BYTES, Path::new(NAME), options),
+        None => Detector::from_bytes_named(BYTES, NAME, options),
     }
 }
 

@@ -104,17 +104,18 @@ fn kitti_format_without_calibration_is_a_usage_error() {
 }
 
 #[test]
-fn a_mistyped_kernel_override_is_refused_in_one_line_naming_the_variable() {
+fn a_mistyped_kernel_choice_or_a_retired_variable_is_refused_in_one_line_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("small.onnx");
     small_paper_network().write_onnx(&model).unwrap();
     let bin = pixor_testkit::kitti_dir().join("velodyne/000001.bin");
-    for (variable, typo, accepted) in [
-        ("PIXOR_VOXELIZE_SIMD", "sse41", "sse4.1, none"),
-        ("PIXOR_DIRECT_CONV", "off", "0 to turn"),
-    ] {
-        let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
-            .env(variable, typo)
+    let detect = |env: &[(&str, &str)]| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_pixor"));
+        command.env_remove("PIXOR_KERNELS");
+        for (k, v) in env {
+            command.env(k, v);
+        }
+        command
             .args([
                 OsStr::new("detect"),
                 "--model".as_ref(),
@@ -124,32 +125,49 @@ fn a_mistyped_kernel_override_is_refused_in_one_line_naming_the_variable() {
                 bin.as_os_str(),
             ])
             .output()
-            .unwrap();
-        one_line_error(&o, &[&format!("{variable}=\"{typo}\""), accepted]);
+            .unwrap()
+    };
+    for (variable, value, needle) in [
+        (
+            "PIXOR_KERNELS",
+            "avx-512",
+            "auto, avx512, avx2, neon, portable",
+        ),
+        (
+            "PIXOR_KERNELS",
+            "sse4.1",
+            "auto, avx512, avx2, neon, portable",
+        ),
+        ("PIXOR_VOXELIZE_SIMD", "sse4.1", "no longer read"),
+        ("PIXOR_DIRECT_CONV", "0", "no longer read"),
+    ] {
+        let o = detect(&[(variable, value)]);
+        one_line_error(&o, &[&format!("{variable}=\"{value}\""), needle]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(
             !dir.path().join("out/000001.json").exists(),
-            "{variable}={typo}: detect wrote output anyway"
+            "{variable}={value}: detect wrote output anyway"
         );
     }
-    // The values it takes still run.
-    let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
-        .env("PIXOR_VOXELIZE_SIMD", "sse4.1")
-        .env("PIXOR_DIRECT_CONV", "1")
-        .args([
-            OsStr::new("detect"),
-            "--model".as_ref(),
-            model.as_os_str(),
-            "--out".as_ref(),
-            dir.path().join("out").as_os_str(),
-            bin.as_os_str(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(
-        dir.path().join("out/000001.json").exists(),
-        "the documented values: detect wrote no output"
-    );
+    // A path the CPU lacks is refused naming what it runs; the ones it has run.
+    for kernels in ["auto", "avx512", "avx2", "neon", "portable"] {
+        let o = detect(&[("PIXOR_KERNELS", kernels)]);
+        let runs = kernels
+            .parse::<pixor_runtime::Kernels>()
+            .unwrap()
+            .runs_here();
+        if runs {
+            assert!(
+                o.status.success(),
+                "{kernels}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        } else {
+            one_line_error(
+                &o,
+                &[&format!("the {kernels} kernels do not run on this CPU")],
+            );
+        }
+    }
 }

@@ -12,8 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use ndarray_npy::NpzReader;
-use pixor_runtime::network::Network as TractNetwork;
-use tract_onnx::prelude::*;
+use pixor_runtime::{Detector, DetectorOptions, GraphMode};
 
 /// |tract − torch| ≤ ATOL + RTOL × max|torch|, per output.
 ///
@@ -54,9 +53,9 @@ fn stderr(o: &Output) -> String {
 }
 
 struct TorchRun {
-    bev: tract_ndarray::ArrayD<f32>,
-    cls: tract_ndarray::ArrayD<f32>,
-    reg: tract_ndarray::ArrayD<f32>,
+    bev: ndarray::ArrayD<f32>,
+    cls: ndarray::ArrayD<f32>,
+    reg: ndarray::ArrayD<f32>,
 }
 
 fn torch_run() -> TorchRun {
@@ -88,22 +87,26 @@ fn export_ok(config: &Path, out: &Path, extra: &[&str]) {
     assert!(o.status.success(), "export failed: {}", stderr(&o));
 }
 
-/// tract's (cls, reg) on `bev`, through the runtime's loading path.
-fn run_tract(model: &Path, bev: &tract_ndarray::ArrayD<f32>) -> (Vec<f32>, Vec<f32>) {
-    let (config, plan) = pixor_runtime::model::load(model).unwrap();
+/// The runtime's (cls, reg) on `bev` on tract, the graph run as `graph` says.
+fn run_runtime(model: &Path, bev: &ndarray::ArrayD<f32>, graph: GraphMode) -> (Vec<f32>, Vec<f32>) {
+    let options = DetectorOptions::default().with_graph(graph);
+    let mut detector = Detector::load(model, &options).unwrap();
     assert_eq!(
-        config.input_shape.as_slice(),
+        detector.config().input_shape.as_slice(),
         bev.shape(),
         "the profile's input is not the bundle's input"
     );
-    let (_, out) = TractNetwork::new(plan, 1)
-        .run(bev.clone().into_tensor())
-        .unwrap();
+    let out = detector.run_network(bev.as_slice().unwrap()).unwrap();
     (out.cls().to_vec(), out.reg().to_vec())
 }
 
+/// tract's (cls, reg) on `bev`, the exported graph as it is.
+fn run_tract(model: &Path, bev: &ndarray::ArrayD<f32>) -> (Vec<f32>, Vec<f32>) {
+    run_runtime(model, bev, GraphMode::AsExported)
+}
+
 /// (max |ours − torch|, max |torch|).
-fn max_difference(ours: &[f32], torch: &tract_ndarray::ArrayD<f32>) -> (f32, f32) {
+fn max_difference(ours: &[f32], torch: &ndarray::ArrayD<f32>) -> (f32, f32) {
     let torch = torch.as_slice().unwrap();
     assert_eq!(ours.len(), torch.len());
     let scale = torch.iter().map(|v| v.abs()).fold(0f32, f32::max);
@@ -115,16 +118,22 @@ fn max_difference(ours: &[f32], torch: &tract_ndarray::ArrayD<f32>) -> (f32, f32
     (diff, scale)
 }
 
+/// Both the exported graph on tract and the runtime's optimized path (its own
+/// kernels, the best this CPU has) match PyTorch.
 fn assert_matches_torch(what: &str, model: &Path) {
     let t = torch_run();
-    let (cls, reg) = run_tract(model, &t.bev);
-    for (name, ours, reference) in [("cls", &cls, &t.cls), ("reg", &reg, &t.reg)] {
-        let (diff, scale) = max_difference(ours, reference);
-        eprintln!("{what} {name}: max |tract - torch| {diff:.3e} at scale {scale:.3}");
-        assert!(
-            diff <= ATOL + RTOL * scale,
-            "{what} {name}: max |tract - torch| {diff} at scale {scale}"
-        );
+    for graph in [GraphMode::AsExported, GraphMode::Optimized] {
+        let (cls, reg) = run_runtime(model, &t.bev, graph);
+        for (name, ours, reference) in [("cls", &cls, &t.cls), ("reg", &reg, &t.reg)] {
+            let (diff, scale) = max_difference(ours, reference);
+            eprintln!(
+                "{what} {name} ({graph:?}): max |ours - torch| {diff:.3e} at scale {scale:.3}"
+            );
+            assert!(
+                diff <= ATOL + RTOL * scale,
+                "{what} {name} ({graph:?}): max |ours - torch| {diff} at scale {scale}"
+            );
+        }
     }
 }
 

@@ -1,13 +1,14 @@
-//! The derived graph (sparse first convolutions, convolution units on the runtime's
-//! kernels) against tract running the whole exported graph, frame after frame on one
-//! Detector: clouds touching every border, shrinking, empty. `sgemm_fallback.rs` runs the
-//! same checks with the AVX-512 kernels turned off.
+//! The derived graph (sparse first convolutions, convolution units and transposed
+//! convolutions on the runtime's kernels) against tract running the whole exported
+//! graph, frame after frame on one Detector: clouds touching every border, shrinking,
+//! empty; on every kernel path this host runs (without AVX-512 the 3×3 units stay on
+//! tract and the 1×1s go to sgemm).
 
 use std::ffi::OsStr;
 use std::path::Path;
 use std::process::Command;
 
-use pixor_runtime::{Detector, DetectorOptions};
+use pixor_runtime::{Detector, DetectorOptions, GraphMode, Kernels};
 use pixor_verify::compare_map;
 
 /// A small deterministic generator, so the clouds need no dependency.
@@ -52,59 +53,81 @@ fn cloud(seed: u64, n: usize) -> Vec<[f32; 4]> {
     points
 }
 
-fn detector(model: &Path, plain_graph: bool, threads: usize) -> Detector {
-    Detector::load(
-        model,
-        &DetectorOptions {
-            plain_graph,
-            score_threshold: Some(0.0),
-            threads,
-            ..Default::default()
-        },
-    )
-    .unwrap()
+fn detector(model: &Path, graph: GraphMode, threads: usize, kernels: Kernels) -> Detector {
+    let options = DetectorOptions::default()
+        .with_graph(graph)
+        .with_score_threshold(0.0)
+        .with_threads(threads)
+        .with_kernels(kernels);
+    Detector::load(model, &options).unwrap()
 }
 
-pub fn check_sequence(model: &Path) {
+/// Every kernel path this host runs; the others recorded as skipped.
+fn kernel_paths(check: &str) -> Vec<Kernels> {
+    Kernels::PATHS
+        .into_iter()
+        .filter(|&k| {
+            k == Kernels::Portable
+                || pixor_testkit::isa_runs_or_skip(check, k.name(), k.runs_here())
+        })
+        .collect()
+}
+
+fn check_sequence(model: &Path) {
     check_sequence_on(model, 1);
 }
 
 /// As [`check_sequence`], the derived graph on `threads` threads (the stem's writes then
-/// split the grid into ranges of unequal length).
-pub fn check_sequence_on(model: &Path, threads: usize) {
-    let (mut sparse, mut plain) = (detector(model, false, threads), detector(model, true, 1));
-    assert_eq!(
-        sparse.sparse_stem_layers(),
-        2,
-        "the golden model starts with two Conv-BN-ReLU units"
-    );
-    assert_eq!(plain.sparse_stem_layers(), 0);
-    assert!(
-        sparse.fused_conv_units() > 0,
-        "the golden model's bottleneck blocks have 1×1 units"
-    );
-    assert_eq!(plain.fused_conv_units(), 0);
-    // Dense, then sparser, then nothing, then dense again: every frame must put back
-    // exactly what the one before changed.
-    for (frame, points) in [
-        cloud(1, 3000),
-        cloud(2, 40),
-        Vec::new(),
-        cloud(3, 800),
-        cloud(3, 800),
-    ]
-    .iter()
-    .enumerate()
-    {
-        let (_, ours) = sparse.detect_with_maps(points).unwrap();
-        let (_, reference) = plain.detect_with_maps(points).unwrap();
-        for (name, a, b) in [
-            ("cls", ours.cls(), reference.cls()),
-            ("reg", ours.reg(), reference.reg()),
-        ] {
-            let r = compare_map(name, a, b);
-            assert!(r.ok, "{}: frame {frame}: {r:?}", model.display());
+/// split the grid into ranges of unequal length), on every kernel path.
+fn check_sequence_on(model: &Path, threads: usize) {
+    let mut plain = detector(model, GraphMode::AsExported, 1, Kernels::Portable);
+    assert_eq!(plain.graph_summary(), Default::default(), "nothing derived");
+    let mut fused = Vec::new();
+    for kernels in kernel_paths("derived graph against the whole graph") {
+        let mut derived = detector(model, GraphMode::Optimized, threads, kernels);
+        let summary = derived.graph_summary();
+        assert_eq!(
+            summary.sparse_stem_layers, 2,
+            "the golden model starts with two Conv-BN-ReLU units"
+        );
+        assert!(
+            summary.fused_convs > 0,
+            "the bottleneck blocks' 1×1 units, {kernels}"
+        );
+        let deconvs = if kernels == Kernels::Avx512 { 2 } else { 0 };
+        assert_eq!(summary.fused_deconvs, deconvs, "{kernels}");
+        fused.push((kernels, summary.fused_convs));
+        // Dense, then sparser, then nothing, then dense again: every frame must put back
+        // exactly what the one before changed.
+        for (frame, points) in [
+            cloud(1, 3000),
+            cloud(2, 40),
+            Vec::new(),
+            cloud(3, 800),
+            cloud(3, 800),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let (_, ours) = derived.detect_with_maps(points).unwrap();
+            let (_, reference) = plain.detect_with_maps(points).unwrap();
+            for (name, a, b) in [
+                ("cls", ours.cls(), reference.cls()),
+                ("reg", ours.reg(), reference.reg()),
+            ] {
+                let r = compare_map(name, a, b);
+                assert!(r.ok, "{}: {kernels}, frame {frame}: {r:?}", model.display());
+            }
         }
+    }
+    // The AVX-512 path takes the 3×3 units too: more of them than any other path.
+    if let Some(&(_, avx512)) = fused.iter().find(|(k, _)| *k == Kernels::Avx512) {
+        assert!(
+            fused
+                .iter()
+                .all(|&(k, n)| k == Kernels::Avx512 || n < avx512),
+            "{fused:?}"
+        );
     }
 }
 
@@ -119,7 +142,7 @@ fn the_sparse_stem_computes_the_same_on_three_threads() {
     check_sequence_on(&golden_model(), 3);
 }
 
-pub fn golden_model() -> std::path::PathBuf {
+fn golden_model() -> std::path::PathBuf {
     pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")
 }
 
@@ -130,7 +153,7 @@ fn the_sparse_stem_also_reads_folded_batch_norms() {
 }
 
 /// The golden profile exported with BatchNorms folded into the convolutions, in `dir`.
-pub fn export_folded(dir: &Path) -> std::path::PathBuf {
+fn export_folded(dir: &Path) -> std::path::PathBuf {
     let (profile, out) = (
         pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml"),
         dir.join("folded.onnx"),

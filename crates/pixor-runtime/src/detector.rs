@@ -7,27 +7,38 @@ use std::time::{Duration, Instant};
 
 use pixor_config::DetectorConfig;
 use pixor_geometry::BevBox;
-use tract_onnx::prelude::*;
+use tract_linalg::multithread::Executor;
+use tract_onnx::prelude::Tensor;
 
-use crate::backends::tract::NetworkOutput;
-use crate::backends::{Backend, Runner};
+use crate::backends::{Backend, NetworkOutput, Runner, Setup};
+use crate::error::{ModelError, ModelErrorKind, NetworkError, OptionsError, RuntimeError};
+use crate::options::{DetectorOptions, Kernels, Threads};
 use crate::pipeline::decode::{Candidate, Decoder};
 use crate::pipeline::voxelize::{VoxelStats, Voxelizer};
-use crate::RuntimeError;
+use crate::profile::NetworkProfile;
 
-/// One detected car in the LiDAR frame: centre (m), yaw (rad, counter-clockwise from
-/// +x, along l), width and length (m), score.
+/// How errors name a model loaded from bytes without a name.
+const UNNAMED: &str = "<model bytes>";
+
+/// One detected car in the LiDAR frame.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Detection {
+    /// Centre along x, metres.
     pub x: f64,
+    /// Centre along y, metres.
     pub y: f64,
+    /// Heading, radians counter-clockwise from +x, along the length `l`.
     pub yaw: f64,
+    /// Width, metres.
     pub w: f64,
+    /// Length, metres.
     pub l: f64,
+    /// The network's score, in `[0, 1]`.
     pub score: f32,
 }
 
 impl Detection {
+    /// The oriented box, without its score.
     pub fn bev_box(&self) -> BevBox {
         BevBox {
             x: self.x,
@@ -40,46 +51,66 @@ impl Detection {
 }
 
 /// Wall time of each stage of one frame, as the paper reports them.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct StageTimings {
+    /// Points to the network's input (the occupied columns, or the dense tensor).
     pub voxelize: Duration,
+    /// The network, the sparse stem included.
     pub network: Duration,
+    /// Decoding the maps and oriented NMS.
     pub decode_nms: Duration,
 }
 
 impl StageTimings {
+    /// The three stages together.
     pub fn total(&self) -> Duration {
         self.voxelize + self.network + self.decode_nms
     }
 }
 
-#[derive(Debug, Clone)]
+/// What one frame gave.
+#[derive(Debug, Clone, PartialEq)]
 pub struct FrameResult {
+    /// The cars NMS kept, best first.
     pub detections: Vec<Detection>,
+    /// What became of the frame's points.
     pub voxel_stats: VoxelStats,
+    /// Time per stage.
     pub timings: StageTimings,
     /// Candidates above the threshold before NMS (at most `pre_nms_top_k`).
     pub candidates: usize,
 }
 
-/// Overrides of the model's own settings.
-#[derive(Debug, Clone, Default)]
-pub struct DetectorOptions {
-    /// Threads for every stage (voxelizer, sparse stem, network); 0 or 1 means one.
-    pub threads: usize,
-    pub backend: Backend,
-    pub score_threshold: Option<f32>,
-    pub nms_iou: Option<f32>,
-    /// Run the graph exactly as exported: no stage derived from it (the sparse first
-    /// convolution) replaces any of its nodes.
-    pub plain_graph: bool,
+/// What the runtime derived from the graph when it loaded it (tract backend).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GraphSummary {
+    /// The graph's first convolution units computed sparsely ahead of tract's plan
+    /// (0, 1 or 2).
+    pub sparse_stem_layers: usize,
+    /// `Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]` units run as the runtime's nodes.
+    pub fused_convs: usize,
+    /// 3×3 stride-2 `ConvTranspose`s run as the runtime's nodes.
+    pub fused_deconvs: usize,
 }
 
+/// A loaded model, ready to detect cars in sweep after sweep.
+///
+/// Loading parses and checks the ONNX file against its `pixor.config`, derives the
+/// sparse stem and fused units from the graph (tract) or builds a session
+/// (onnxruntime), and allocates the voxelizer's per-cell scratch and the network's input
+/// (for the paper's 800 × 700 grid, some hundreds of MB in all): the expensive step.
+/// A frame then allocates no more than its growth. A detector is `Send`, not `Sync`:
+/// each thread that detects needs its own, or a lock.
+///
+/// The crate's documentation opens with an example.
 pub struct Detector {
     config: DetectorConfig,
+    name: String,
     voxelizer: Voxelizer,
     network: Runner,
     decoder: Decoder,
+    backend: Backend,
+    kernels: Kernels,
     /// The network input, written in place frame after frame (when the network reads a
     /// dense tensor; with a sparse stem it reads the voxelizer's columns and this stays `None`).
     bev: Option<Tensor>,
@@ -88,36 +119,45 @@ pub struct Detector {
     score_threshold: f32,
     nms_iou: f64,
     candidates: Vec<Candidate>,
-    /// Where the voxelizer and the sparse stem run their parallel loops: `threads` of
-    /// them, not rayon's global pool (one per core), so that `threads` means what it says.
+    /// The one pool every stage runs on: the voxelizer and the stem through
+    /// `install`, tract's matrix products and the fused nodes through its executor.
     pool: Arc<rayon::ThreadPool>,
 }
 
 impl Detector {
-    pub fn load(path: &Path, options: &DetectorOptions) -> Result<Self, RuntimeError> {
-        let bytes = crate::graph::model::read_bytes(path)?;
-        Self::from_bytes(&bytes, path, options)
+    /// Loads the model at `path` (an `.onnx` file `pixor export` wrote); errors name the path.
+    pub fn load(path: impl AsRef<Path>, options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let bytes =
+            std::fs::read(path).map_err(|e| ModelError::new(&name, ModelErrorKind::Read(e)))?;
+        Self::from_bytes_named(&bytes, &name, options)
     }
 
-    /// As [`Self::load`], from the model's bytes; `path` names it in errors.
-    pub fn from_bytes(
+    /// As [`Self::load`], from the model's bytes; errors name it `<model bytes>`.
+    pub fn from_bytes(bytes: &[u8], options: &DetectorOptions) -> Result<Self, RuntimeError> {
+        Self::from_bytes_named(bytes, UNNAMED, options)
+    }
+
+    /// As [`Self::from_bytes`], with `name` naming the model in errors.
+    pub fn from_bytes_named(
         bytes: &[u8],
-        path: &Path,
+        name: &str,
         options: &DetectorOptions,
     ) -> Result<Self, RuntimeError> {
-        // Before the model: a mistyped kernel override is the caller's error, not the file's.
-        crate::environment::check()?;
-        let (config, proto) = crate::graph::model::check_bytes(bytes, path)?;
+        // The caller's mistakes before the file's: options first.
+        let kernels = options.kernels.resolve()?;
+        let (pool, threads) = thread_pool(&options.threads)?;
+        let model_error = |kind| ModelError::new(name, kind);
+        let (config, proto) = crate::graph::model::check_bytes(bytes).map_err(model_error)?;
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
-        for (name, v) in [
+        for (what, value) in [
             ("score threshold", score_threshold),
             ("NMS IoU threshold", nms_iou),
         ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(RuntimeError::Options(format!(
-                    "the {name} {v} is not in [0, 1]"
-                )));
+            if !(0.0..=1.0).contains(&value) {
+                return Err(OptionsError::Threshold { name: what, value }.into());
             }
         }
         // The input tensor must fit in memory, or tract's optimizer itself may fail an
@@ -125,70 +165,91 @@ impl Detector {
         let input_floats: usize = config.input_shape.iter().product();
         Vec::<f32>::new()
             .try_reserve_exact(input_floats)
-            .map_err(|e| RuntimeError::Model {
-                path: path.display().to_string(),
-                reason: format!(
-                    "cannot allocate the {:?} input tensor ({} MiB): {e}",
-                    config.input_shape,
-                    input_floats / (1 << 18)
-                ),
+            .map_err(|_| {
+                model_error(ModelErrorKind::Allocation {
+                    what: "the input tensor",
+                    shape: config.input_shape.to_vec(),
+                    mib: input_floats >> 18,
+                })
             })?;
         // The network next: a graph that cannot take the configured input is refused
         // before the voxelizer allocates its per-cell scratch for that grid.
-        let network = Runner::new(
-            &options.backend,
-            (&proto, bytes),
-            &config,
-            options.threads.max(1),
-            options.plain_graph,
-            path,
-        )?;
-        let voxelizer = Voxelizer::new(&config).map_err(|e| RuntimeError::Model {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let decoder = Decoder::new(&config);
-        let nms_iou = nms_iou as f64;
-        let threads = options.threads.max(1);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("pixor-{i}"))
-            .build()
-            .map_err(|e| RuntimeError::Options(format!("cannot start {threads} thread(s): {e}")))?;
+        let executor = if threads > 1 {
+            Executor::MultiThread(Arc::clone(&pool))
+        } else {
+            Executor::SingleThread
+        };
+        let setup = Setup {
+            isa: kernels,
+            graph: options.graph,
+            threads,
+            executor,
+            name,
+        };
+        let network = Runner::new(&options.backend, (&proto, bytes), &config, setup)?;
+        let voxelizer = Voxelizer::new(&config, kernels)
+            .map_err(|e| model_error(ModelErrorKind::Voxelizer(e)))?;
         Ok(Detector {
+            decoder: Decoder::new(&config),
             voxelizer,
             network,
-            decoder,
+            backend: options.backend.clone(),
+            kernels,
             bev: None,
             has_columns: false,
             score_threshold,
-            nms_iou,
+            nms_iou: nms_iou as f64,
             candidates: Vec::new(),
+            name: name.to_string(),
             config,
-            pool: Arc::new(pool),
+            pool,
         })
     }
 
+    /// The model's `pixor.config`: grid, channels, decoding constants.
     pub fn config(&self) -> &DetectorConfig {
         &self.config
     }
 
-    /// How many of the graph's first convolutions run sparsely outside it (tract only,
-    /// when the graph starts with the pattern and `plain_graph` is off; 0 otherwise).
-    pub fn sparse_stem_layers(&self) -> usize {
-        self.network.sparse_stem_layers()
+    /// How errors name the model: its path, or the name given with its bytes.
+    pub fn name(&self) -> &str {
+        &self.name
     }
 
-    /// How many of the graph's `Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]` units and
-    /// 3×3 stride-2 `ConvTranspose`s run as the runtime's own nodes inside tract's plan
-    /// (tract only, `plain_graph` off).
-    pub fn fused_conv_units(&self) -> usize {
-        self.network.fused_conv_units()
+    /// The backend computing the network.
+    pub fn backend(&self) -> &Backend {
+        &self.backend
     }
 
-    /// The score threshold and NMS IoU threshold in effect (the model's, or the overrides).
-    pub fn thresholds(&self) -> (f32, f64) {
-        (self.score_threshold, self.nms_iou)
+    /// The kernel path the runtime's own kernels run (never [`Kernels::Auto`]).
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    /// Worker threads of the detector's pool.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    /// What the runtime derived from the graph (all zero on onnxruntime or for
+    /// [`crate::GraphMode::AsExported`]; the fused counts also depend on the kernel path).
+    pub fn graph_summary(&self) -> GraphSummary {
+        let derived = self.network.derived();
+        GraphSummary {
+            sparse_stem_layers: derived.stem_layers,
+            fused_convs: derived.spliced.convs,
+            fused_deconvs: derived.spliced.deconvs,
+        }
+    }
+
+    /// The score threshold in effect (the model's, or the override).
+    pub fn score_threshold(&self) -> f32 {
+        self.score_threshold
+    }
+
+    /// The NMS IoU threshold in effect (the model's, or the override).
+    pub fn nms_iou(&self) -> f64 {
+        self.nms_iou
     }
 
     /// The last frame's candidates, the boxes NMS chose among, best first.
@@ -197,12 +258,14 @@ impl Detector {
     }
 
     /// The input tensor of the last frame (exactly what the network got, or, when the
-    /// network reads the voxel columns, the dense tensor they stand for), if any.
+    /// network reads the voxel columns, the dense tensor they stand for, built here: a
+    /// tensor-sized allocation), if a frame ran.
     pub fn last_input(&self) -> Option<Cow<'_, [f32]>> {
         if self.network.reads_columns() {
             self.has_columns.then(|| {
                 let mut bev = vec![0.0; self.voxelizer.tensor_len()];
-                self.voxelizer.columns().write_into(&mut bev);
+                let written = self.voxelizer.columns().write_into(&mut bev);
+                debug_assert!(written.is_ok(), "a tensor of the voxelizer's own length");
                 Cow::Owned(bev)
             })
         } else {
@@ -212,17 +275,9 @@ impl Detector {
         }
     }
 
-    /// The reused input tensor, or a fresh zero one on the first frame (or after a
-    /// failed run took it): the voxelizer accepts a zero buffer in any state.
-    fn input_buffer(&mut self) -> Result<Tensor, RuntimeError> {
-        match self.bev.take() {
-            Some(t) => Ok(t),
-            None => Tensor::zero::<f32>(&self.config.input_shape)
-                .map_err(|e| RuntimeError::Network(format!("{e:#}"))),
-        }
-    }
-
-    /// Detects cars in one sweep.
+    /// Detects cars in one sweep of `[x, y, z, reflectance]` points (the LiDAR frame).
+    /// A bad frame (too many points, an allocation the frame needs) is an error that
+    /// leaves the detector usable for the next one.
     pub fn detect(&mut self, points: &[[f32; 4]]) -> Result<FrameResult, RuntimeError> {
         self.detect_with_maps(points).map(|(result, _)| result)
     }
@@ -234,6 +289,57 @@ impl Detector {
     ) -> Result<(FrameResult, NetworkOutput), RuntimeError> {
         let pool = Arc::clone(&self.pool);
         pool.install(|| self.detect_in_pool(points))
+    }
+
+    /// Runs the network alone on `bev`, a dense input tensor of the model's input shape
+    /// (NCHW, [`DetectorConfig::input_shape`]) the caller made, through the same path
+    /// frames take: with a sparse stem, its cells holding any non-zero value are the
+    /// occupied ones. Refuses another length ([`NetworkError::InputLength`]).
+    pub fn run_network(&mut self, bev: &[f32]) -> Result<NetworkOutput, RuntimeError> {
+        self.check_input_length(bev)?;
+        let shape = self.config.input_shape;
+        let pool = Arc::clone(&self.pool);
+        Ok(pool.install(|| self.network.run_given(bev, shape))?)
+    }
+
+    /// Times every node of the network on `points` over `runs` runs (tract only): the
+    /// sparse stem as one node, then each node of tract's plan, fused ones included.
+    /// Timing each node adds to the total; use the shares.
+    pub fn profile_network(
+        &mut self,
+        points: &[[f32; 4]],
+        runs: usize,
+    ) -> Result<NetworkProfile, RuntimeError> {
+        let pool = Arc::clone(&self.pool);
+        pool.install(|| {
+            let mut bev = self.voxelizer.tensor()?;
+            self.voxelizer.voxelize(points, &mut bev)?;
+            let shape = self.config.input_shape;
+            Ok(self.network.profile(bev.as_slice(), shape, runs)?)
+        })
+    }
+
+    fn check_input_length(&self, bev: &[f32]) -> Result<(), NetworkError> {
+        let expected: usize = self.config.input_shape.iter().product();
+        if bev.len() == expected {
+            return Ok(());
+        }
+        Err(NetworkError::InputLength {
+            actual: bev.len(),
+            expected,
+            shape: self.config.input_shape,
+        })
+    }
+
+    /// The reused input tensor, or a fresh zero one on the first frame (or after a
+    /// failed run took it): the voxelizer accepts a zero buffer in any state.
+    fn input_buffer(&mut self) -> Result<Tensor, NetworkError> {
+        match self.bev.take() {
+            Some(t) => Ok(t),
+            None => {
+                crate::backends::tract::zero_tensor(&self.config.input_shape, "the input tensor")
+            }
+        }
     }
 
     fn detect_in_pool(
@@ -253,15 +359,10 @@ impl Detector {
             )
         } else {
             let mut bev = self.input_buffer()?;
-            let stats = {
-                let mut view = bev
-                    .try_as_plain_ram_mut()
-                    .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-                let slice = view
-                    .as_slice_mut::<f32>()
-                    .map_err(|e| RuntimeError::Network(format!("{e:#}")))?;
-                self.voxelizer.voxelize(points, slice)?
-            };
+            let voxelizer = &mut self.voxelizer;
+            let stats = crate::backends::tract::write_f32(&mut bev, |slice| {
+                voxelizer.voxelize_into(points, slice)
+            })??;
             let t1 = Instant::now();
             let (bev, maps) = self.network.run_dense(bev)?;
             self.bev = Some(bev);
@@ -273,11 +374,10 @@ impl Detector {
             maps.reg(),
             self.score_threshold,
             &mut self.candidates,
-        );
+        )?;
         let boxes: Vec<BevBox> = self.candidates.iter().map(|c| c.bbox).collect();
         let scores: Vec<f32> = self.candidates.iter().map(|c| c.score).collect();
-        let kept = pixor_geometry::nms(&boxes, &scores, self.nms_iou)
-            .map_err(|e| RuntimeError::Network(e.to_string()))?;
+        let kept = pixor_geometry::nms(&boxes, &scores, self.nms_iou)?;
         let detections = kept
             .into_iter()
             .map(|i| {
@@ -307,5 +407,113 @@ impl Detector {
             },
             maps,
         ))
+    }
+}
+
+/// The detector's pool and its size: one of its own, or the caller's.
+fn thread_pool(threads: &Threads) -> Result<(Arc<rayon::ThreadPool>, usize), OptionsError> {
+    match threads {
+        Threads::Count(0) => Err(OptionsError::ZeroThreads),
+        &Threads::Count(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .thread_name(|i| format!("pixor-{i}"))
+                .build()
+                .map_err(|e| OptionsError::ThreadPool {
+                    threads: n,
+                    reason: e.to_string(),
+                })?;
+            Ok((Arc::new(pool), n))
+        }
+        Threads::Pool(pool) => Ok((Arc::clone(pool), pool.current_num_threads())),
+    }
+}
+
+// A detector moves between threads (a worker pool hands it over); the compiler holds it.
+const _: fn() = || {
+    fn send<T: Send>() {}
+    send::<Detector>();
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::options::GraphMode;
+
+    fn golden() -> Vec<u8> {
+        std::fs::read(pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")).unwrap()
+    }
+
+    #[test]
+    fn one_pool_of_the_threads_asked_for_runs_every_stage() {
+        let options = DetectorOptions::default().with_threads(3);
+        let detector = Detector::from_bytes(&golden(), &options).unwrap();
+        assert_eq!(detector.threads(), 3);
+        let pool = Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .unwrap(),
+        );
+        let options = DetectorOptions::default().with_pool(Arc::clone(&pool));
+        let mut detector = Detector::from_bytes(&golden(), &options).unwrap();
+        assert_eq!(detector.threads(), 2);
+        assert!(
+            Arc::ptr_eq(&detector.pool, &pool),
+            "the caller's pool itself"
+        );
+        // Its stages run on the caller's pool: the frame's work sees two threads.
+        let seen = detector.pool.install(rayon::current_num_threads);
+        assert_eq!(seen, 2);
+        detector.detect(&[[1.0, 0.0, -1.0, 0.5]]).unwrap();
+        assert!(matches!(
+            Detector::from_bytes(&golden(), &DetectorOptions::default().with_threads(0)),
+            Err(RuntimeError::Options(OptionsError::ZeroThreads))
+        ));
+    }
+
+    #[test]
+    fn bad_options_are_refused_before_the_model_and_name_what_is_wrong() {
+        let options = DetectorOptions::default().with_score_threshold(1.5);
+        let e = Detector::from_bytes(&golden(), &options).err().unwrap();
+        assert_eq!(e.to_string(), "the score threshold 1.5 is not in [0, 1]");
+        let e = Detector::from_bytes_named(b"not onnx", "m.onnx", &DetectorOptions::default())
+            .err()
+            .unwrap();
+        let RuntimeError::Model(ModelError {
+            model,
+            kind: ModelErrorKind::NotOnnx { .. },
+        }) = &e
+        else {
+            panic!("{e:?}")
+        };
+        assert_eq!(model, "m.onnx");
+        assert!(
+            e.to_string().starts_with("m.onnx: not an ONNX model"),
+            "{e}"
+        );
+        let missing = Kernels::PATHS.into_iter().find(|k| !k.runs_here());
+        if let Some(k) = missing {
+            let options = DetectorOptions::default().with_kernels(k);
+            let e = Detector::from_bytes(&golden(), &options).err().unwrap();
+            assert!(
+                matches!(e, RuntimeError::Options(OptionsError::Kernels { requested, .. }) if requested == k)
+            );
+        }
+    }
+
+    #[test]
+    fn a_dense_input_of_the_wrong_length_is_refused() {
+        let mut detector = Detector::from_bytes(&golden(), &DetectorOptions::default()).unwrap();
+        let len: usize = detector.config().input_shape.iter().product();
+        for graph in [GraphMode::Optimized, GraphMode::AsExported] {
+            let options = DetectorOptions::default().with_graph(graph);
+            detector = Detector::from_bytes(&golden(), &options).unwrap();
+            let e = detector.run_network(&vec![0.0; len - 1]).unwrap_err();
+            assert!(
+                matches!(e, RuntimeError::Network(NetworkError::InputLength { actual, expected, .. }) if actual == len - 1 && expected == len),
+                "{e}"
+            );
+        }
     }
 }

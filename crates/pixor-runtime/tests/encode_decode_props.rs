@@ -10,8 +10,8 @@ mod common;
 use common::test_config;
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi, REG_CHANNELS};
 use pixor_geometry::BevBox;
-use pixor_runtime::decode::Decoder;
-use pixor_runtime::encode::Encoder;
+use pixor_runtime::Decoder;
+use pixor_runtime::Encoder;
 use proptest::prelude::*;
 
 /// Round-trip tolerances. The targets are float32: |dx| of a few metres over a std near

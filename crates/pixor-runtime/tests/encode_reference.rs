@@ -11,7 +11,7 @@ mod common;
 use common::test_config;
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi, REG_CHANNELS};
 use pixor_geometry::BevBox;
-use pixor_runtime::encode::Encoder;
+use pixor_runtime::Encoder;
 use proptest::strategy::{Strategy, ValueTree};
 use proptest::test_runner::TestRunner;
 

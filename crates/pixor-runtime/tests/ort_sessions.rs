@@ -8,13 +8,11 @@ use pixor_testkit::{ort_library, workspace_root};
 fn several_onnxruntime_detectors_live_side_by_side_and_after_each_other() {
     let Some(library) = ort_library() else { return };
     let path = workspace_root().join("tests/golden/pixor-tiny.onnx");
-    let options = DetectorOptions {
-        backend: Backend::Onnxruntime {
+    let options = DetectorOptions::default()
+        .with_backend(Backend::Onnxruntime {
             library: Some(library.clone()),
-        },
-        score_threshold: Some(0.0),
-        ..DetectorOptions::default()
-    };
+        })
+        .with_score_threshold(0.0);
     let cloud: Vec<[f32; 4]> = (0..500)
         .map(|i| {
             [
@@ -42,12 +40,9 @@ fn several_onnxruntime_detectors_live_side_by_side_and_after_each_other() {
 
     // The library stays loaded: naming another one in the same process is a clear error.
     let other = tempfile::NamedTempFile::new().unwrap();
-    let options = DetectorOptions {
-        backend: Backend::Onnxruntime {
-            library: Some(other.path().to_path_buf()),
-        },
-        ..options
-    };
+    let options = options.with_backend(Backend::Onnxruntime {
+        library: Some(other.path().to_path_buf()),
+    });
     let message = Detector::load(&path, &options)
         .err()
         .expect("a second library is refused")

@@ -4,21 +4,24 @@
 //!
 //! Boundary values per axis: exactly min and max, the floats just below and above each
 //! cell border (by bit manipulation), −0.0, subnormals, ±f32::MAX, ±3e38, ±inf and NaN.
-//! The reused buffer is where incremental clearing can leave a stale 1.0 or mean behind,
-//! so sequences mix large and empty frames, swap in fresh zeroed buffers and interleave
-//! a refused wrong-length call, which must leave the voxelizer's state as it was, and
-//! columns-only calls (the sparse stem's input, expanded here to a tensor), which must
-//! leave the buffer alone and not upset what the next dense call clears.
+//! The reused tensor is where incremental clearing can leave a stale 1.0 or mean behind,
+//! so sequences mix large and empty frames, swap in fresh tensors, interleave a refused
+//! call with a tensor of another shape, which must leave the voxelizer's state as it was,
+//! and write into tensors a second voxelizer wrote, which must be cleared whole. Each
+//! sequence runs on one of the kernel paths this host has.
 
 use std::collections::HashSet;
 
 mod common;
+#[path = "common/naive.rs"]
+mod naive;
 
 use common::test_config;
+use naive::voxelize_naive;
 use pixor_config::{
     axis_cells, cell_index, CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi,
 };
-use pixor_runtime::voxelize::{voxelize_naive, VoxelStats, VoxelizeError, Voxelizer};
+use pixor_runtime::{Kernels, VoxelStats, VoxelizeError, Voxelizer};
 use proptest::prelude::*;
 
 /// A 3.2 m × 3.2 m ROI (32 × 32 cells) with KITTI's heights: small enough for hundreds
@@ -164,13 +167,13 @@ struct Frame {
     picked: Vec<[f32; 4]>,
     bulk: usize,
     bulk_seed: u64,
-    /// Voxelize into a new zeroed buffer instead of the reused one.
+    /// Voxelize into a new tensor instead of the reused one.
     fresh_buffer: bool,
-    /// First try a one-float-short buffer, which must be refused without side effects.
+    /// First try a tensor of another shape, which must be refused without side effects.
     refused_call_first: bool,
-    /// Voxelized into columns only (the sparse stem's input), leaving the reused buffer
-    /// as the last dense call wrote it, which the next dense call must still clear right.
-    columns_only: bool,
+    /// Voxelize into a tensor a second voxelizer wrote with another frame (this one's
+    /// stays as it was, and the next frame must still clear it right).
+    foreign_tensor: bool,
 }
 
 fn frame() -> impl Strategy<Value = Frame> {
@@ -183,13 +186,13 @@ fn frame() -> impl Strategy<Value = Frame> {
         prop::bool::weighted(0.3),
     )
         .prop_map(
-            |(picked, bulk, bulk_seed, fresh_buffer, refused_call_first, columns_only)| Frame {
+            |(picked, bulk, bulk_seed, fresh_buffer, refused_call_first, foreign_tensor)| Frame {
                 picked,
                 bulk,
                 bulk_seed,
                 fresh_buffer,
                 refused_call_first,
-                columns_only,
+                foreign_tensor,
             },
         )
 }
@@ -313,8 +316,12 @@ fn assert_same_bits(
 
 /// Frames in pools of 2, 1 and 3 threads in turn: the voxelizer splits a frame into one
 /// band of cells per thread, whatever the machine's core count.
-fn check_sequence(out_of_range: OutOfRange, frames: &[Frame]) -> Result<(), TestCaseError> {
-    check_config_sequence(&config(out_of_range), frames, &pools(&[2, 1, 3]))
+fn check_sequence(
+    out_of_range: OutOfRange,
+    frames: &[Frame],
+    path: usize,
+) -> Result<(), TestCaseError> {
+    check_config_sequence(&config(out_of_range), frames, &pools(&[2, 1, 3]), path)
 }
 
 /// Height slices of [`FINE_Z`]: more than 64 flag channels, so a column's channel mask
@@ -328,7 +335,11 @@ const FINE_Z: Resolution = Resolution {
 /// As [`check_sequence`], with `FINE_SLICES` height slices, frame k voxelized in a pool
 /// of `threads[k % threads.len()]` threads (so with that many groups of planes written in
 /// parallel, changing from one frame to the next).
-fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
+fn check_threads_sequence(
+    threads: &[usize],
+    frames: &[Frame],
+    path: usize,
+) -> Result<(), TestCaseError> {
     let config = DetectorConfig {
         pre_nms_top_k: 100,
         ..test_config(
@@ -339,7 +350,7 @@ fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), Tes
             CellAnchor::Center,
         )
     };
-    check_config_sequence(&config, frames, &pools(threads))
+    check_config_sequence(&config, frames, &pools(threads), path)
 }
 
 /// Height slices of [`MID_Z`]: 58 flag channels, leaving 6 bits of the voxelizer's
@@ -349,7 +360,11 @@ fn check_threads_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), Tes
 const MID_SLICES: usize = 56;
 const MID_Z: Resolution = Resolution { xy: 0.1, z: 0.0625 };
 
-fn check_mid_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCaseError> {
+fn check_mid_sequence(
+    threads: &[usize],
+    frames: &[Frame],
+    path: usize,
+) -> Result<(), TestCaseError> {
     let config = DetectorConfig {
         pre_nms_top_k: 100,
         ..test_config(
@@ -360,7 +375,7 @@ fn check_mid_sequence(threads: &[usize], frames: &[Frame]) -> Result<(), TestCas
             CellAnchor::Center,
         )
     };
-    check_config_sequence(&config, frames, &pools(threads))
+    check_config_sequence(&config, frames, &pools(threads), path)
 }
 
 /// One rayon pool per thread count.
@@ -376,22 +391,28 @@ fn pools(threads: &[usize]) -> Vec<rayon::ThreadPool> {
         .collect()
 }
 
-/// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are none.
+/// Frame k is voxelized in `pools[k % pools.len()]`, or the global pool if there are
+/// none, on the `path`-th kernel path this host has.
 fn check_config_sequence(
     config: &DetectorConfig,
     frames: &[Frame],
     pools: &[rayon::ThreadPool],
+    path: usize,
 ) -> Result<(), TestCaseError> {
     let out_of_range = config.layout().unwrap().out_of_range;
     let config = config.clone();
-    let mut voxelizer = Voxelizer::new(&config).unwrap();
-    let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+    let available = Kernels::available();
+    let kernels = available[path % available.len()];
+    let mut voxelizer = Voxelizer::new(&config, kernels).unwrap();
+    let mut bev = voxelizer.tensor().unwrap();
+    let mut second = Voxelizer::new(&config, Kernels::Portable).unwrap();
+    let other_shape = Voxelizer::new(&half_grid(&config), kernels).unwrap();
     for (k, frame) in frames.iter().enumerate() {
-        let label = format!("{out_of_range:?} frame {k}");
+        let label = format!("{out_of_range:?} frame {k} ({kernels})");
         let points = frame.cloud();
         if frame.refused_call_first {
-            let mut short = vec![0.0f32; voxelizer.tensor_len() - 1];
-            let refused = voxelizer.voxelize(&points, &mut short);
+            let mut wrong = other_shape.tensor().unwrap();
+            let refused = voxelizer.voxelize(&points, &mut wrong);
             prop_assert!(
                 matches!(refused, Err(VoxelizeError::BufferLength { .. })),
                 "{}: {:?}",
@@ -400,7 +421,7 @@ fn check_config_sequence(
             );
         }
         if frame.fresh_buffer {
-            bev = vec![0.0f32; voxelizer.tensor_len()];
+            bev = voxelizer.tensor().unwrap();
         }
         let naive = voxelize_naive(&config, &points).unwrap();
         let pool = pools.get(k % pools.len().max(1));
@@ -409,30 +430,23 @@ fn check_config_sequence(
             Some(pool) => pool.install(f),
             None => f(),
         };
-        let stats = if frame.columns_only {
-            let before = bev.clone();
-            let stats = in_pool(&mut || voxelizer.voxelize_columns(&points)).unwrap();
-            prop_assert!(
-                bev == before,
-                "{}: a columns-only call left the buffer alone",
-                label
-            );
-            let columns = voxelizer.columns();
-            let cells: HashSet<u32> = columns.iter().map(|c| c.cell()).collect();
-            prop_assert_eq!(cells.len(), columns.len(), "{}: each column once", label);
-            prop_assert_eq!(columns.len(), stats.occupied_columns, "{}: columns", label);
-            let mut expanded = vec![0.0f32; voxelizer.tensor_len()];
-            columns.write_into(&mut expanded);
+        let stats = if frame.foreign_tensor {
+            let mut foreign = second.tensor().unwrap();
+            let mut other_points = points.clone();
+            other_points.reverse();
+            other_points.truncate(other_points.len() / 2);
+            second.voxelize(&other_points, &mut foreign).unwrap();
+            let stats = in_pool(&mut || voxelizer.voxelize(&points, &mut foreign)).unwrap();
             assert_same_bits(
-                &format!("{label} (columns)"),
+                &format!("{label} (foreign tensor)"),
                 voxelizer.shape(),
-                &expanded,
+                foreign.as_slice(),
                 &naive,
             )?;
             stats
         } else {
             let stats = in_pool(&mut || voxelizer.voxelize(&points, &mut bev)).unwrap();
-            assert_same_bits(&label, voxelizer.shape(), &bev, &naive)?;
+            assert_same_bits(&label, voxelizer.shape(), bev.as_slice(), &naive)?;
             stats
         };
         prop_assert_eq!(stats, contract_stats(&config, &points), "{}: stats", label);
@@ -440,35 +454,47 @@ fn check_config_sequence(
     Ok(())
 }
 
+/// `config` over the lower half of its rows: a tensor of another shape.
+fn half_grid(config: &DetectorConfig) -> DetectorConfig {
+    let mut half = config.clone();
+    half.input_shape[2] /= 2;
+    half.roi.y[1] = half.roi.y[0] + half.input_shape[2] as f32 * half.resolution.xy;
+    half
+}
+
 proptest! {
     #[test]
     fn reused_voxelizer_matches_the_naive_one_with_the_paper_layout(
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+        path in 0..4usize,
     ) {
-        check_sequence(OutOfRange::Channels, &frames)?;
+        check_sequence(OutOfRange::Channels, &frames, path)?;
     }
 
     #[test]
     fn reused_voxelizer_matches_the_naive_one_with_the_philip_huang_layout(
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+        path in 0..4usize,
     ) {
-        check_sequence(OutOfRange::Drop, &frames)?;
+        check_sequence(OutOfRange::Drop, &frames, path)?;
     }
 
     #[test]
     fn any_thread_count_and_two_word_channel_masks_match_the_naive_one(
         threads in prop::collection::vec(prop::sample::select(vec![1usize, 2, 3, 7, 64]), 1..=3),
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+        path in 0..4usize,
     ) {
-        check_threads_sequence(&threads, &frames)?;
+        check_threads_sequence(&threads, &frames, path)?;
     }
 
     #[test]
     fn frames_too_large_for_the_per_cell_word_match_the_naive_one(
         threads in prop::collection::vec(prop::sample::select(vec![1usize, 2, 3]), 1..=2),
         frames in prop::collection::vec(frame(), 1..=MAX_FRAMES),
+        path in 0..4usize,
     ) {
-        check_mid_sequence(&threads, &frames)?;
+        check_mid_sequence(&threads, &frames, path)?;
     }
 }
 

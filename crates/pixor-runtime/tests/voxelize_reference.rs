@@ -3,35 +3,42 @@
 //! reused fast voxelizer against the naive one on a sequence of random clouds.
 
 mod common;
+#[path = "common/kernel_paths.rs"]
+mod kernel_paths;
+#[path = "common/naive.rs"]
+mod naive;
 #[path = "voxelize_reference/support.rs"]
 mod support;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use kernel_paths::kernel_paths;
+use naive::voxelize_naive;
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
-use pixor_runtime::voxelize::{classification_path, voxelize_naive, VoxelizeError, Voxelizer};
+use pixor_runtime::{Kernels, OptionsError, VoxelizeError, Voxelizer};
 use support::{
     assert_same_bits, config, paper, philip_huang, read_bin, stem, write_bin, Reference, KITTI_ROI,
 };
 
-/// The test command runs this file again under `PIXOR_VOXELIZE_SIMD=sse4.1` and `none`:
-/// those runs must test the path they name, and a plain run the CPU's best.
+/// `Auto` takes the best path this CPU has; a forced path runs where the CPU has it and
+/// is refused, naming what it runs, where it does not.
 #[test]
-fn the_classification_path_is_the_best_the_cpu_has_or_the_one_named() {
-    let path = classification_path();
-    match std::env::var("PIXOR_VOXELIZE_SIMD").as_deref() {
-        Ok("none") => assert_eq!(path, "portable"),
-        #[cfg(target_arch = "x86_64")]
-        Ok("sse4.1") => assert_eq!(path, "sse4.1", "every x86-64 CPU this runs on has SSE4.1"),
-        #[cfg(target_arch = "x86_64")]
-        _ => {
-            let avx512 = std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("popcnt");
-            assert_eq!(path, if avx512 { "avx512" } else { "sse4.1" });
+fn the_classification_path_is_the_best_the_cpu_has_or_the_one_forced() {
+    let config = paper();
+    let best = Voxelizer::new(&config, Kernels::Auto).unwrap().kernels();
+    assert_eq!(best, Kernels::available()[0]);
+    for k in Kernels::PATHS {
+        match Voxelizer::new(&config, k) {
+            Ok(voxelizer) => assert!(k.runs_here() && voxelizer.kernels() == k, "{k}"),
+            Err(VoxelizeError::Kernels(OptionsError::Kernels {
+                requested,
+                available,
+            })) => {
+                assert!(!k.runs_here() && requested == k && available == Kernels::available())
+            }
+            Err(e) => panic!("{k}: {e}"),
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        _ => assert_eq!(path, "portable"),
     }
 }
 
@@ -41,9 +48,13 @@ fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
         return;
     };
     let files = pixor_testkit::kitti_velodyne_files();
+    let paths = kernel_paths("voxelizer on the KITTI sweeps");
     for config in [paper(), philip_huang()] {
-        let mut voxelizer = Voxelizer::new(&config).unwrap();
-        let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+        let mut voxelizers: Vec<Voxelizer> = paths
+            .iter()
+            .map(|&k| Voxelizer::new(&config, k).unwrap())
+            .collect();
+        let mut tensors: Vec<_> = voxelizers.iter().map(|v| v.tensor().unwrap()).collect();
         // velodyne/ and velodyne_reduced/ share stems: one reference run per folder.
         let mut folders: Vec<&Path> = files.iter().map(|f| f.parent().unwrap()).collect();
         folders.dedup();
@@ -55,28 +66,31 @@ fn kitti_sweeps_match_the_numpy_reference_bit_for_bit() {
                 .cloned()
                 .collect();
             let reference = Reference::run(&python, &config, work.path(), &bins);
-            // One voxelizer and one buffer across all frames: each frame clears only
-            // what the previous one wrote.
+            // One voxelizer and one tensor per path across all frames: each frame clears
+            // only what the previous one wrote.
             for bin in &bins {
                 let points = read_bin(bin);
-                let started = Instant::now();
-                let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
-                let elapsed = started.elapsed();
-                let label = format!(
-                    "{} ({:?})",
-                    bin.display(),
-                    config.layout().unwrap().out_of_range
-                );
-                // Informational only: other tests run alongside, and the first frame faults pages in.
-                println!(
-                    "{label}: {} points in {:.2} ms",
-                    points.len(),
-                    elapsed.as_secs_f64() * 1e3
-                );
-                let (shape, expected) = reference.tensor(&stem(bin));
-                assert_eq!(shape, voxelizer.shape(), "{label}: reference shape");
-                assert_same_bits(&label, voxelizer.shape(), &bev, &expected);
-                assert_eq!(stats, reference.stats(&stem(bin)), "{label}: stats");
+                for (voxelizer, bev) in voxelizers.iter_mut().zip(tensors.iter_mut()) {
+                    let started = Instant::now();
+                    let stats = voxelizer.voxelize(&points, bev).unwrap();
+                    let elapsed = started.elapsed();
+                    let label = format!(
+                        "{} ({:?}, {})",
+                        bin.display(),
+                        config.layout().unwrap().out_of_range,
+                        voxelizer.kernels()
+                    );
+                    // Informational only: other tests run alongside, and the first frame faults pages in.
+                    println!(
+                        "{label}: {} points in {:.2} ms",
+                        points.len(),
+                        elapsed.as_secs_f64() * 1e3
+                    );
+                    let (shape, expected) = reference.tensor(&stem(bin));
+                    assert_eq!(shape, voxelizer.shape(), "{label}: reference shape");
+                    assert_same_bits(&label, voxelizer.shape(), bev.as_slice(), &expected);
+                    assert_eq!(stats, reference.stats(&stem(bin)), "{label}: stats");
+                }
             }
         }
     }
@@ -194,61 +208,64 @@ fn crafted_clouds_match_the_numpy_reference_bit_for_bit() {
             })
             .collect();
         let reference = Reference::run(&python, &config, work.path(), &bins);
-        let mut voxelizer = Voxelizer::new(&config).unwrap();
-        let mut bev = vec![0.0f32; voxelizer.tensor_len()];
         let layout = config.layout().unwrap();
-        for (name, points) in frames.iter().chain(&frames[..1]) {
-            let label = format!("{name} ({:?})", layout.out_of_range);
-            let stats = voxelizer.voxelize(points, &mut bev).unwrap();
-            let (_, expected) = reference.tensor(name);
-            assert_same_bits(&label, voxelizer.shape(), &bev, &expected);
-            assert_same_bits(
-                &format!("{label}, naive"),
-                voxelizer.shape(),
-                &voxelize_naive(&config, points).unwrap(),
-                &expected,
-            );
-            assert_eq!(stats, reference.stats(name), "{label}: stats");
-            if points.is_empty() {
-                assert!(
-                    bev.iter().all(|v| v.to_bits() == 0),
-                    "{label}: an empty cloud leaves +0.0 everywhere"
+        for kernels in kernel_paths("voxelizer on crafted clouds") {
+            let mut voxelizer = Voxelizer::new(&config, kernels).unwrap();
+            let mut tensor = voxelizer.tensor().unwrap();
+            for (name, points) in frames.iter().chain(&frames[..1]) {
+                let label = format!("{name} ({:?}, {kernels})", layout.out_of_range);
+                let stats = voxelizer.voxelize(points, &mut tensor).unwrap();
+                let bev = tensor.as_slice();
+                let (_, expected) = reference.tensor(name);
+                assert_same_bits(&label, voxelizer.shape(), bev, &expected);
+                assert_same_bits(
+                    &format!("{label}, naive"),
+                    voxelizer.shape(),
+                    &voxelize_naive(&config, points).unwrap(),
+                    &expected,
                 );
-                continue;
-            }
-            assert_eq!(stats.non_finite, non_finite, "{label}: non-finite points");
-            // A point exactly at z max is 'above' (iz = nz), alone in its column.
-            let (slices, mean) = (layout.height_slices, layout.reflectance_channel());
-            let column: Vec<f32> = (0..layout.channel_count())
-                .map(|c| bev[element(&config, c, Z_MAX_COLUMN)])
-                .collect();
-            let only_points_below_and_above: Vec<f32> = (0..layout.channel_count())
-                .map(|c| bev[element(&config, c, OUT_OF_HEIGHT_COLUMN)])
-                .collect();
-            match layout.out_of_range {
-                OutOfRange::Channels => {
-                    let mut expected = vec![0.0; layout.channel_count()];
-                    expected[slices + 1] = 1.0;
-                    expected[mean] = 0.75;
-                    assert_eq!(column, expected, "{label}: the z max column");
-                    expected = vec![0.0; layout.channel_count()];
-                    expected[slices] = 1.0;
-                    expected[slices + 1] = 1.0;
-                    expected[mean] = ((0.9f32 as f64 + 0.1f32 as f64) / 2.0) as f32;
-                    assert_eq!(
-                        only_points_below_and_above, expected,
-                        "{label}: the out-of-height column"
+                assert_eq!(stats, reference.stats(name), "{label}: stats");
+                if points.is_empty() {
+                    assert!(
+                        bev.iter().all(|v| v.to_bits() == 0),
+                        "{label}: an empty cloud leaves +0.0 everywhere"
                     );
+                    continue;
                 }
-                OutOfRange::Drop => {
-                    assert!(
-                        column.iter().all(|&v| v == 0.0),
-                        "{label}: z max point not dropped: {column:?}"
-                    );
-                    assert!(
-                        only_points_below_and_above.iter().all(|&v| v == 0.0),
-                        "{label}: {only_points_below_and_above:?}"
-                    );
+                assert_eq!(stats.non_finite, non_finite, "{label}: non-finite points");
+                // A point exactly at z max is 'above' (iz = nz), alone in its column.
+                let (slices, mean) = (layout.height_slices, layout.reflectance_channel());
+                let column: Vec<f32> = (0..layout.channel_count())
+                    .map(|c| bev[element(&config, c, Z_MAX_COLUMN)])
+                    .collect();
+                let only_points_below_and_above: Vec<f32> = (0..layout.channel_count())
+                    .map(|c| bev[element(&config, c, OUT_OF_HEIGHT_COLUMN)])
+                    .collect();
+                match layout.out_of_range {
+                    OutOfRange::Channels => {
+                        let mut expected = vec![0.0; layout.channel_count()];
+                        expected[slices + 1] = 1.0;
+                        expected[mean] = 0.75;
+                        assert_eq!(column, expected, "{label}: the z max column");
+                        expected = vec![0.0; layout.channel_count()];
+                        expected[slices] = 1.0;
+                        expected[slices + 1] = 1.0;
+                        expected[mean] = ((0.9f32 as f64 + 0.1f32 as f64) / 2.0) as f32;
+                        assert_eq!(
+                            only_points_below_and_above, expected,
+                            "{label}: the out-of-height column"
+                        );
+                    }
+                    OutOfRange::Drop => {
+                        assert!(
+                            column.iter().all(|&v| v == 0.0),
+                            "{label}: z max point not dropped: {column:?}"
+                        );
+                        assert!(
+                            only_points_below_and_above.iter().all(|&v| v == 0.0),
+                            "{label}: {only_points_below_and_above:?}"
+                        );
+                    }
                 }
             }
         }
@@ -300,10 +317,14 @@ fn reused_voxelizer_matches_the_naive_one_frame_after_frame() {
     };
     let resolution = Resolution { xy: 0.1, z: 0.25 };
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
-    for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
+    let paths = kernel_paths("voxelizer frame after frame");
+    for (out_of_range, kernels) in [OutOfRange::Channels, OutOfRange::Drop]
+        .into_iter()
+        .flat_map(|o| paths.iter().map(move |&k| (o, k)))
+    {
         let config = config(roi, resolution, 8, out_of_range, CellAnchor::Center);
-        let mut voxelizer = Voxelizer::new(&config).unwrap();
-        let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+        let mut voxelizer = Voxelizer::new(&config, kernels).unwrap();
+        let mut bev = voxelizer.tensor().unwrap();
         for (frame, len) in [3000, 0, 500, 17, 20_000, 1200, 1200]
             .into_iter()
             .enumerate()
@@ -312,9 +333,9 @@ fn reused_voxelizer_matches_the_naive_one_frame_after_frame() {
             let stats = voxelizer.voxelize(&points, &mut bev).unwrap();
             let naive = voxelize_naive(&config, &points).unwrap();
             assert_same_bits(
-                &format!("frame {frame} ({out_of_range:?})"),
+                &format!("frame {frame} ({out_of_range:?}, {kernels})"),
                 voxelizer.shape(),
-                &bev,
+                bev.as_slice(),
                 &naive,
             );
             assert_eq!(stats.points, len);
@@ -322,35 +343,69 @@ fn reused_voxelizer_matches_the_naive_one_frame_after_frame() {
     }
 }
 
+/// A tensor of another shape is refused and leaves the voxelizer usable; a tensor of
+/// the same shape that another voxelizer wrote, or this one before another, is cleared
+/// whole: whatever tensor comes, it holds the frame's tensor afterwards.
 #[test]
-fn wrong_buffer_is_an_error_that_leaves_the_voxelizer_usable() {
+fn any_tensor_of_the_shape_holds_the_frame_and_another_shape_is_refused() {
     let config = paper();
-    let mut voxelizer = Voxelizer::new(&config).unwrap();
+    let mut voxelizer = Voxelizer::new(&config, Kernels::Auto).unwrap();
     let points = [[1.05, 0.05, 0.0, 0.5]];
-    let mut short = vec![0.0f32; voxelizer.tensor_len() - 1];
-    let err = voxelizer.voxelize(&points, &mut short).unwrap_err();
+    let small = config_with_grid(&config, 64, 64);
+    let mut other_shape = Voxelizer::new(&small, Kernels::Auto)
+        .unwrap()
+        .tensor()
+        .unwrap();
+    let err = voxelizer.voxelize(&points, &mut other_shape).unwrap_err();
     assert!(matches!(err, VoxelizeError::BufferLength { .. }), "{err}");
     let message = err.to_string();
     assert!(
-        message.contains(&(voxelizer.tensor_len() - 1).to_string())
-            && message.contains("[1, 38, 800, 700]"),
+        message.contains(&(38 * 64 * 64).to_string()) && message.contains("[1, 38, 800, 700]"),
         "{message}"
     );
-    let mut bev = vec![0.0f32; voxelizer.tensor_len()];
+    let mut bev = voxelizer.tensor().unwrap();
     voxelizer.voxelize(&points, &mut bev).unwrap();
+    let expected = voxelize_naive(&config, &points).unwrap();
     assert_same_bits(
         "after the error",
         voxelizer.shape(),
-        &bev,
-        &voxelize_naive(&config, &points).unwrap(),
+        bev.as_slice(),
+        &expected,
     );
+    // Another voxelizer's tensor, and this one's older tensor, both hold other frames.
+    let elsewhere: Vec<[f32; 4]> = (0..400)
+        .map(|i| [2.05 + i as f32 * 0.1, 1.05, -1.0, 0.25])
+        .collect();
+    let mut second = Voxelizer::new(&config, Kernels::Portable).unwrap();
+    let mut foreign = second.tensor().unwrap();
+    second.voxelize(&elsewhere, &mut foreign).unwrap();
+    let mut newer = voxelizer.tensor().unwrap();
+    voxelizer.voxelize(&elsewhere, &mut newer).unwrap();
+    for (label, tensor) in [
+        ("another voxelizer's", &mut foreign),
+        ("an older", &mut bev),
+    ] {
+        voxelizer.voxelize(&points, tensor).unwrap();
+        assert_same_bits(label, voxelizer.shape(), tensor.as_slice(), &expected);
+    }
+}
+
+/// `config` over a `rows × columns` grid of its resolution from its ROI's corner.
+fn config_with_grid(config: &DetectorConfig, rows: usize, columns: usize) -> DetectorConfig {
+    let mut small = config.clone();
+    let res = config.resolution.xy;
+    small.roi.x[1] = small.roi.x[0] + columns as f32 * res;
+    small.roi.y[1] = small.roi.y[0] + rows as f32 * res;
+    small.input_shape[2] = rows;
+    small.input_shape[3] = columns;
+    small
 }
 
 #[test]
 fn inconsistent_config_is_refused() {
     let mut config = paper();
     config.input_shape[3] = 704;
-    let err = Voxelizer::new(&config).unwrap_err();
+    let err = Voxelizer::new(&config, Kernels::Auto).unwrap_err();
     assert!(
         matches!(err, VoxelizeError::Config(_)) && err.to_string().contains("704"),
         "{err}"

@@ -1,13 +1,20 @@
 //! Test support: where the workspace, the shared KITTI frames and the Python
 //! verification environment are, and how to call a reference script.
 //!
-//! Tests that need Python skip with a message when no interpreter is found, unless
-//! `PIXOR_REQUIRE_PYTHON=1` is set (as `.ci/run` does), in which case a missing
-//! interpreter fails the test: CI can never pass by skipping its references.
+//! A check that cannot run on this host is reported through [`skip`]: named on stderr,
+//! appended to the file `PIXOR_SKIP_LOG` names (the test command prints their list at
+//! the end), and turned into a failure where the environment says it must run:
+//! `PIXOR_REQUIRE_PYTHON=1` for the Python references (as `.ci/run` sets it), so that CI
+//! can never pass by skipping them, and `PIXOR_REQUIRE_ISA` (a comma-separated list of
+//! kernel paths, e.g. `avx512,avx2`) for the instruction sets a host must test.
+
+#![deny(missing_docs)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// The workspace's root directory, two levels above this crate, canonicalized; panics
+/// when it cannot be resolved.
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../..")
@@ -29,6 +36,8 @@ pub fn shared_reference_dir() -> PathBuf {
 }
 
 /// Every full-sweep and reduced velodyne file of the shared KITTI frames, sorted.
+/// Panics when `velodyne/` or `velodyne_reduced/` cannot be listed, or neither holds a
+/// `.bin` file.
 pub fn kitti_velodyne_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
     for sub in ["velodyne", "velodyne_reduced"] {
@@ -54,6 +63,67 @@ fn python_required() -> bool {
     std::env::var("PIXOR_REQUIRE_PYTHON").is_ok_and(|v| v == "1")
 }
 
+/// What a skipped check needed that this host lacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Missing<'a> {
+    /// The Python verification environment (or onnxruntime's library from it).
+    Python,
+    /// An instruction set, by its kernel path's name (`avx512`, `avx2`, `neon`).
+    Isa(&'a str),
+}
+
+/// Whether `PIXOR_REQUIRE_ISA` lists `isa`.
+pub fn isa_required(isa: &str) -> bool {
+    std::env::var("PIXOR_REQUIRE_ISA").is_ok_and(|list| list.split(',').any(|i| i.trim() == isa))
+}
+
+/// Records that `check` did not run because the host lacks `missing` (`detail` says
+/// more): a line on stderr and in `$PIXOR_SKIP_LOG`. Panics instead where the
+/// environment requires what is missing.
+pub fn skip(check: &str, missing: Missing<'_>, detail: &str) {
+    let (what, required) = match missing {
+        Missing::Python => ("python".to_string(), python_required()),
+        Missing::Isa(isa) => (isa.to_string(), isa_required(isa)),
+    };
+    if required {
+        let variable = match missing {
+            Missing::Python => "PIXOR_REQUIRE_PYTHON",
+            Missing::Isa(_) => "PIXOR_REQUIRE_ISA",
+        };
+        panic!("{check}: {what} is required ({variable}) but this host cannot run it: {detail}");
+    }
+    let line = format!("{check}\t{what}\t{detail}");
+    eprintln!("SKIPPED: {}", line.replace('\t', ": "));
+    if let Some(log) = std::env::var_os("PIXOR_SKIP_LOG").filter(|v| !v.is_empty()) {
+        use std::io::Write;
+        // One write of one line in append mode: lines from parallel tests never interleave.
+        let appended = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .and_then(|mut f| f.write_all(format!("{line}\n").as_bytes()));
+        if let Err(e) = appended {
+            panic!(
+                "{}: cannot record the skip of {check}: {e}",
+                Path::new(&log).display()
+            );
+        }
+    }
+}
+
+/// For a check run once per instruction set: whether it can run on `isa` here
+/// (`runs_here`), recording a [`skip`] when it cannot.
+pub fn isa_runs_or_skip(check: &str, isa: &str, runs_here: bool) -> bool {
+    if !runs_here {
+        skip(
+            check,
+            Missing::Isa(isa),
+            "this CPU (or the build's architecture) lacks it",
+        );
+    }
+    runs_here
+}
+
 /// The verification interpreter: `PIXOR_PYTHON`, else `.venv/bin/python` in the workspace.
 /// `None` (with a note on stderr) when absent and not required; a panic when required.
 pub fn python() -> Option<PathBuf> {
@@ -64,15 +134,13 @@ pub fn python() -> Option<PathBuf> {
     if candidate.exists() {
         return Some(candidate);
     }
-    if python_required() {
-        panic!(
-            "PIXOR_REQUIRE_PYTHON=1 but no interpreter at {}",
+    skip(
+        &current_test(),
+        Missing::Python,
+        &format!(
+            "no interpreter at {} (run .ci/run or set PIXOR_PYTHON)",
             candidate.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: no Python verification environment at {} (run .ci/run or set PIXOR_PYTHON)",
-        candidate.display()
+        ),
     );
     None
 }
@@ -97,7 +165,8 @@ pub fn run_tool(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> Strin
 }
 
 /// The onnxruntime shared library for cross-runtime tests: `ORT_DYLIB_PATH`, else the one
-/// the venv's onnxruntime wheel ships. `None` (with a note) when absent and not required.
+/// the venv's onnxruntime wheel ships. `None` (with a note) when absent and not required;
+/// a panic when required.
 pub fn ort_library() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
         return Some(PathBuf::from(p));
@@ -123,13 +192,22 @@ pub fn ort_library() -> Option<PathBuf> {
             libs.pop()
         });
     if found.is_none() {
-        if python_required() {
-            panic!("PIXOR_REQUIRE_PYTHON=1 but no libonnxruntime.so under {} (and ORT_DYLIB_PATH unset)", lib.display());
-        }
-        eprintln!(
-            "SKIPPED: no onnxruntime library under {} (run .ci/run or set ORT_DYLIB_PATH)",
-            lib.display()
+        skip(
+            &current_test(),
+            Missing::Python,
+            &format!(
+                "no libonnxruntime.so under {} (run .ci/run or set ORT_DYLIB_PATH)",
+                lib.display()
+            ),
         );
     }
     found
+}
+
+/// The running test's name: libtest names each test's thread after it.
+pub fn current_test() -> String {
+    std::thread::current()
+        .name()
+        .unwrap_or("a test")
+        .to_string()
 }

@@ -9,8 +9,8 @@ use anyhow::Context;
 use pixor_runtime::{Backend, Detector, DetectorOptions, StageTimings};
 use serde_json::{json, Map, Value};
 
-use super::backend_args::OrtArgs;
 use super::detect::expand_inputs;
+use super::runtime_args::{KernelArgs, OrtArgs};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchBackends {
@@ -44,6 +44,8 @@ pub struct BenchArgs {
     backend: BenchBackends,
     #[command(flatten)]
     ort: OrtArgs,
+    #[command(flatten)]
+    kernels: KernelArgs,
 }
 
 type StageOf = fn(&StageTimings) -> Duration;
@@ -202,6 +204,7 @@ fn to_json(args: &BenchArgs, files: &[PathBuf], runs: &[BackendRun], peak: Optio
         json!(crate::default_model::display_name(args.model.as_deref())),
     );
     out.insert("threads".into(), json!(args.threads));
+    out.insert("kernels".into(), json!(runs[0].detector.kernels().name()));
     out.insert("runs".into(), json!(args.runs));
     out.insert("warmup".into(), json!(args.warmup));
     out.insert(
@@ -227,13 +230,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         BenchBackends::Ort => vec![("ort", args.ort.backend()?)],
         BenchBackends::Both => vec![("tract", Backend::Tract), ("ort", args.ort.backend()?)],
     };
+    let kernels = args.kernels.kernels()?;
     let mut runs = Vec::new();
     for (name, backend) in backends {
-        let options = DetectorOptions {
-            threads: args.threads as usize,
-            backend,
-            ..Default::default()
-        };
+        let options = DetectorOptions::default()
+            .with_threads(args.threads as usize)
+            .with_backend(backend)
+            .with_kernels(kernels);
         let detector = crate::default_model::load_detector(args.model.as_deref(), &options)
             .with_context(|| format!("loading the model on {name}"))?;
         runs.push(BackendRun {
@@ -258,12 +261,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     }
     let peak = peak_rss_mib();
     println!(
-        "pixor bench: {}, {} frame(s), {} thread(s), {} run(s) after {} warm-up",
+        "pixor bench: {}, {} frame(s), {} thread(s), {} run(s) after {} warm-up, {} kernels",
         crate::default_model::display_name(args.model.as_deref()),
         files.len(),
         args.threads,
         args.runs,
-        args.warmup
+        args.warmup,
+        runs[0].detector.kernels()
     );
     print_table(&runs, runs[0].timings.len(), peak);
     if let Some(path) = &args.json {

@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-use super::backend_args::{BackendName, OrtArgs};
+use super::runtime_args::{BackendName, KernelArgs, OrtArgs};
 use anyhow::{bail, Context};
 use pixor_kitti::{Calib, CarPrior, LidarBox};
-use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
+use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, GraphMode, NetworkOutput};
 
 mod inputs;
 mod interrupt;
@@ -59,7 +59,10 @@ pub struct DetectArgs {
     backend: BackendName,
     #[command(flatten)]
     ort: OrtArgs,
-    /// Run the exported graph as it is, without the sparse first convolution.
+    #[command(flatten)]
+    kernels: KernelArgs,
+    /// Run the exported graph as it is, on tract's own kernels: no sparse first
+    /// convolutions, no fused units.
     #[arg(long)]
     plain_graph: bool,
     /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
@@ -194,6 +197,15 @@ fn print_timings(t: &[pixor_runtime::StageTimings]) {
     );
 }
 
+/// `--plain-graph` as the runtime's option.
+pub fn graph_mode(plain_graph: bool) -> GraphMode {
+    if plain_graph {
+        GraphMode::AsExported
+    } else {
+        GraphMode::Optimized
+    }
+}
+
 pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
     if args.format == Format::Kitti && args.calib_dir.is_none() {
         bail!("--format kitti needs --calib-dir (KITTI labels are in the camera frame)");
@@ -208,13 +220,13 @@ pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
     }
     let files = listing.files;
     check_unique_frames(&files)?;
-    let options = DetectorOptions {
-        threads: args.threads as usize,
-        score_threshold: args.score_threshold,
-        nms_iou: args.nms_iou,
-        backend: args.ort.select(args.backend)?,
-        plain_graph: args.plain_graph,
-    };
+    let mut options = DetectorOptions::default()
+        .with_threads(args.threads as usize)
+        .with_backend(args.ort.select(args.backend)?)
+        .with_kernels(args.kernels.kernels()?)
+        .with_graph(graph_mode(args.plain_graph));
+    options.score_threshold = args.score_threshold;
+    options.nms_iou = args.nms_iou;
     let detector = crate::default_model::load_detector(args.model.as_deref(), &options)?;
     for dir in std::iter::once(&args.out).chain(args.dump.as_ref()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;

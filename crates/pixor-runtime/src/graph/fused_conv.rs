@@ -1,16 +1,16 @@
-//! Convolution units (Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]) run by the runtime's own kernels.
+//! Convolution units (Conv 1×1 or 3×3 → [BatchNorm] → [Add] → [Relu]) on the runtime's kernels.
 //!
 //! tract lowers a convolution to a matrix product whose kernel choice suits large inner
-//! dimensions; on PIXOR's bottleneck blocks (24 to 96 input channels) it reached about 8
-//! GFLOP/s for the 1×1s and 20–50 for the 3×3s here, with a single-threaded `Pad` before
-//! each 3×3. A [`FusedConv`] node computes `relu(conv(x, W) + b [+ residual])` for a whole
-//! unit: on AVX-512 CPUs with [`crate::kernels::direct_conv`] (both kernel sizes, stride 1 or 2);
-//! without AVX-512 only the 1×1s, with `matrixmultiply`'s sgemm straight into the output,
-//! one block of pixels at a time (one output row at stride 2), bias, residual and ReLU
-//! applied while the block is in cache, the 3×3s left to tract. Work is split among
-//! tract's threads. At load time [`find`] reads the units in the exported graph and
-//! [`splice`] replaces them in tract's typed model; the ONNX file is untouched and `pixor
-//! verify` checks the result against onnxruntime running the whole graph.
+//! dimensions, not PIXOR's bottleneck blocks (24 to 96 input channels, few outputs), and
+//! runs a single-threaded `Pad` before each 3×3 (BENCHMARKS.md has the figures). A
+//! [`FusedConv`] node computes `relu(conv(x, W) + b [+ residual])` for a whole unit: on the
+//! AVX-512 kernel path with [`crate::kernels::direct_conv`] (both kernel sizes, stride 1
+//! or 2); on the others only the 1×1s, with `matrixmultiply`'s sgemm straight into the
+//! output, one block of pixels at a time (one output row at stride 2), bias, residual
+//! and ReLU applied while the block is in cache, the 3×3s left to tract. Work is split
+//! among tract's threads. At load time [`find`] reads the units in the exported graph
+//! and [`splice`] replaces them in tract's typed model; the ONNX file is untouched and
+//! `pixor verify` checks the result against onnxruntime running the whole graph.
 
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -21,8 +21,10 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
+use crate::error::ModelErrorKind;
 use crate::graph::onnx::{conv_folded, is_plain_conv, sole_consumer, FoldedConv};
 use crate::kernels::direct_conv::{self, ConvGeometry, DirectConv};
+use crate::options::Kernels;
 
 /// Pixels per sgemm call: the block of output (channels × pixels) stays in L2 for the
 /// epilogue.
@@ -88,11 +90,11 @@ impl Eq for FusedConv {}
 /// one unit at most, the first in graph order: where a block's Add sums two 1×1 branches
 /// (its last convolution and its downsampling shortcut), only one of them takes it. The
 /// 3×3 units are taken only where the CPU runs [`DirectConv`].
-pub(crate) fn find(proto: &pb::ModelProto) -> Vec<ConvUnit> {
+pub(crate) fn find(proto: &pb::ModelProto, isa: Kernels) -> Vec<ConvUnit> {
     let Some(graph) = proto.graph.as_ref() else {
         return Vec::new();
     };
-    let direct = direct_conv::available();
+    let direct = direct_conv::runs_on(isa);
     let mut claimed: HashSet<&str> = HashSet::new();
     let mut units = Vec::new();
     for conv in &graph.node {
@@ -158,9 +160,9 @@ fn unit<'g>(
         output = relu.output.first()?.clone();
         taken.push(relu.name.as_str());
     }
-    // The direct kernel wherever the CPU runs it: alone, the narrowing 1×1s (192→48) were
-    // a little slower than the sgemm, but over the whole network the direct kernel on every
-    // unit was faster (1.23 against 1.32 s at 1 thread).
+    // The direct kernel wherever it runs: alone, the narrowing 1×1s (192→48) were a little
+    // slower than the sgemm, but over the whole network the direct kernel on every unit
+    // was faster.
     let geometry = ConvGeometry {
         in_channels,
         out_channels,
@@ -198,17 +200,18 @@ fn unit<'g>(
 
 /// Replaces each unit whose tensors the typed model holds (a unit before the model's
 /// start is not there) with one [`FusedConv`] node; returns how many it replaced.
-pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> TractResult<usize> {
+pub(crate) fn splice(model: &mut TypedModel, units: &[ConvUnit]) -> Result<usize, ModelErrorKind> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit).with_context(|| {
-            format!(
-                "replacing the {0}×{0} unit {1}",
-                unit.op.geometry.kernel, unit.op.name
-            )
-        })? {
-            replaced += 1;
-        }
+        let kernel = unit.op.geometry.kernel;
+        let spliced = splice_one(model, unit).map_err(|e| ModelErrorKind::Tract {
+            node: Some(unit.op.name.clone()),
+            message: format!(
+                "replacing the {kernel}×{kernel} unit {}: {e:#}",
+                unit.op.name
+            ),
+        })?;
+        replaced += usize::from(spliced);
     }
     Ok(replaced)
 }

@@ -14,9 +14,11 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
+use crate::error::ModelErrorKind;
 use crate::graph::onnx::{attr, float_tensor, ints};
 use crate::kernels::direct_conv;
 use crate::kernels::direct_deconv::DirectDeconv;
+use crate::options::Kernels;
 
 /// One `ConvTranspose` of the graph the kernel takes.
 #[derive(Debug, Clone)]
@@ -33,13 +35,13 @@ pub(crate) struct FusedDeconv {
 }
 
 /// Every 3×3 stride-2 `ConvTranspose` with padding 1 (and output padding 0 or 1), one
-/// group, no dilation and constant weights; none where [`direct_conv::available`] says
-/// the AVX-512 kernels do not run.
-pub(crate) fn find(proto: &pb::ModelProto) -> Vec<DeconvUnit> {
+/// group, no dilation and constant weights; none where the kernel path `isa` does not
+/// run the direct kernels ([`direct_conv::runs_on`]).
+pub(crate) fn find(proto: &pb::ModelProto, isa: Kernels) -> Vec<DeconvUnit> {
     let Some(graph) = proto.graph.as_ref() else {
         return Vec::new();
     };
-    if !direct_conv::available() {
+    if !direct_conv::runs_on(isa) {
         return Vec::new();
     }
     graph
@@ -99,14 +101,20 @@ fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
 
 /// Replaces each unit whose tensors the typed model holds with one [`FusedDeconv`] node;
 /// returns how many it replaced.
-pub(crate) fn splice(model: &mut TypedModel, units: &[DeconvUnit]) -> TractResult<usize> {
+pub(crate) fn splice(
+    model: &mut TypedModel,
+    units: &[DeconvUnit],
+) -> Result<usize, ModelErrorKind> {
     let mut replaced = 0;
     for unit in units {
-        if splice_one(model, unit)
-            .with_context(|| format!("replacing the transposed convolution {}", unit.op.name))?
-        {
-            replaced += 1;
-        }
+        let spliced = splice_one(model, unit).map_err(|e| ModelErrorKind::Tract {
+            node: Some(unit.op.name.clone()),
+            message: format!(
+                "replacing the transposed convolution {}: {e:#}",
+                unit.op.name
+            ),
+        })?;
+        replaced += usize::from(spliced);
     }
     Ok(replaced)
 }
@@ -208,37 +216,36 @@ impl EvalOp for FusedDeconv {
 mod tests {
     use super::*;
 
-    fn golden_path() -> std::path::PathBuf {
-        pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx")
-    }
-
     fn golden() -> pb::ModelProto {
-        let bytes = std::fs::read(golden_path()).unwrap();
+        let path = pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.onnx");
+        let bytes = std::fs::read(path).unwrap();
         tract_onnx::onnx()
             .proto_model_for_read(&mut &*bytes)
             .unwrap()
     }
 
     #[test]
-    fn the_golden_models_two_upsamplings_are_taken_and_spliced() {
-        if !direct_conv::available() {
-            return;
-        }
+    fn the_golden_models_two_upsamplings_are_taken_and_spliced_where_the_kernel_runs() {
         let proto = golden();
-        let units = find(&proto);
-        let names: Vec<&str> = units.iter().map(|u| u.op.name.as_str()).collect();
-        assert_eq!(names, ["backbone.deconv1", "backbone.deconv2"]);
-        // Both replaced in tract's model (a splice that silently fell back to tract,
-        // say after tract renamed its outlets, would leave the numerical tests passing).
-        let path = golden_path();
-        let config = crate::graph::model::read_config(&proto, &path).unwrap();
-        let replaced = crate::graph::model::Replacements {
-            convs: Vec::new(),
-            deconvs: units,
-        };
-        let (_, spliced) =
-            crate::graph::model::tract_plan(&proto, &config, &path, None, &replaced).unwrap();
-        assert_eq!(spliced, 2);
+        let config = crate::graph::model::read_config(&proto).unwrap();
+        for isa in crate::kernels::paths_under_test("transposed convolutions spliced") {
+            let units = find(&proto, isa);
+            let names: Vec<&str> = units.iter().map(|u| u.op.name.as_str()).collect();
+            if !direct_conv::runs_on(isa) {
+                assert!(names.is_empty(), "{isa}: {names:?}");
+                continue;
+            }
+            assert_eq!(names, ["backbone.deconv1", "backbone.deconv2"], "{isa}");
+            // Both replaced in tract's model (a splice that silently fell back to tract,
+            // say after tract renamed its outlets, would leave the numerical tests passing).
+            let replaced = crate::graph::plan::Replacements {
+                convs: Vec::new(),
+                deconvs: units,
+            };
+            let (_, spliced) =
+                crate::graph::plan::tract_plan(&proto, &config, None, &replaced).unwrap();
+            assert_eq!(spliced.deconvs, 2, "{isa}");
+        }
     }
 
     #[test]

@@ -21,6 +21,9 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+use crate::kernels::cpu;
+use crate::options::Kernels;
+
 mod subsample;
 
 /// Output channels per tile: one broadcast weight per channel and step.
@@ -39,26 +42,16 @@ const PREFETCH_TILES: usize = 2;
 /// Input channels a 1×1 tile's loop takes per iteration.
 const CHANNEL_UNROLL: usize = 4;
 
-/// Whether a model loaded now uses [`DirectConv`]: the CPU has AVX-512 and the
-/// environment does not set `PIXOR_DIRECT_CONV=0` (which keeps the 3×3s and the
-/// transposed convolutions on tract and the 1×1s on sgemm, as on a CPU without AVX-512;
-/// see [`crate::environment`]). A value the
-/// variable does not take counts as unset here; every tract plan is built after
-/// [`crate::environment::check`] refused it.
-pub(crate) fn available() -> bool {
-    cpu_has_avx512() && crate::environment::direct_conv_allowed().unwrap_or(true)
+/// Whether a model loaded with the kernel path `isa` runs [`DirectConv`]: AVX-512 only
+/// (elsewhere the 3×3s and the transposed convolutions stay on tract, the 1×1s go to
+/// sgemm).
+pub(crate) fn runs_on(isa: Kernels) -> bool {
+    isa == Kernels::Avx512 && cpu::has_avx512()
 }
 
 /// Whether the CPU can run [`DirectConv`] at all.
 pub(crate) fn cpu_has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    cpu::has_avx512()
 }
 
 /// What the convolution computes: `relu?(conv(x, W) + b [+ residual])`, padding

@@ -2,14 +2,14 @@
 //!
 //! This is where the stem spends its time (the second layer reads 32 channels over nine
 //! taps at every cell within two of a point, some 20% of a KITTI sweep's grid). The
-//! portable loop compiles to the x86-64 baseline's four-lane SSE; where the CPU has
-//! AVX-512 (and `PIXOR_DIRECT_CONV` does not turn the runtime's AVX-512 kernels off)
+//! portable loop compiles to the x86-64 baseline's four-lane SSE; on the AVX-512 path
 //! a cell's outputs stay in 16-lane registers through a tap's inputs (four sets of sums
 //! of up to four vectors each), with fused multiply-adds. The two round differently
 //! (fused or not, summed in another order), within the tolerances `pixor verify` checks
 //! the stem with.
 
 use crate::graph::sparse_stem::pattern::StemLayer;
+use crate::options::Kernels;
 
 /// Which multiply-accumulate a stem runs, chosen once when it is built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -20,18 +20,19 @@ pub(crate) enum Path {
 }
 
 impl Path {
-    /// AVX-512 where it runs and the layers' widths suit it (a multiple of 16, at most 64).
-    pub fn for_layers(layers: &[StemLayer]) -> Path {
+    /// AVX-512 where the kernel path `isa` is AVX-512 and the layers' widths suit it (a
+    /// multiple of 16, at most 64).
+    pub fn for_layers(layers: &[StemLayer], isa: Kernels) -> Path {
         #[cfg(target_arch = "x86_64")]
         {
             let widths_suit = layers
                 .iter()
                 .all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
-            if widths_suit && crate::kernels::direct_conv::available() {
+            if widths_suit && crate::kernels::direct_conv::runs_on(isa) {
                 return Path::Avx512;
             }
         }
-        let _ = layers;
+        let _ = (layers, isa);
         Path::Portable
     }
 }
@@ -162,10 +163,12 @@ mod tests {
     /// or not, in another order), bounded by the number and sizes of the terms.
     #[test]
     fn every_width_the_vector_path_takes_agrees_with_the_portable_loop() {
+        let runs = crate::kernels::cpu::has_avx512();
+        if !pixor_testkit::isa_runs_or_skip("stem multiply-accumulate (AVX-512)", "avx512", runs) {
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
-        if !std::arch::is_x86_feature_detected!("avx512f") {
-            eprintln!("skipped: this CPU has no AVX-512F (the portable path is checked end to end by the stem's tests)");
-        } else {
+        {
             for out in [16, 32, 48, 64] {
                 let l = layer(38, out);
                 // Lengths that leave each of the four sets of sums last, and none.
@@ -214,17 +217,17 @@ mod tests {
 
     #[test]
     fn the_vector_path_is_chosen_where_it_runs_and_the_widths_suit_it() {
-        assert_eq!(Path::for_layers(&[layer(38, 24)]), Path::Portable);
-        assert_eq!(
-            Path::for_layers(&[layer(38, 32), layer(32, 80)]),
-            Path::Portable
-        );
-        #[cfg(target_arch = "x86_64")]
-        if crate::kernels::direct_conv::available() {
-            assert_eq!(
-                Path::for_layers(&[layer(38, 32), layer(32, 32)]),
-                Path::Avx512
-            );
+        for isa in Kernels::available() {
+            assert_eq!(Path::for_layers(&[layer(38, 24)], isa), Path::Portable);
+            let wide = [layer(38, 32), layer(32, 80)];
+            assert_eq!(Path::for_layers(&wide, isa), Path::Portable);
+            let suits = [layer(38, 32), layer(32, 32)];
+            #[cfg(target_arch = "x86_64")]
+            if isa == Kernels::Avx512 {
+                assert_eq!(Path::for_layers(&suits, isa), Path::Avx512);
+                continue;
+            }
+            assert_eq!(Path::for_layers(&suits, isa), Path::Portable, "{isa}");
         }
     }
 }

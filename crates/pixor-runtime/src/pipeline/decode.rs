@@ -2,6 +2,7 @@
 
 use pixor_config::{DetectorConfig, REG_CHANNELS};
 
+use crate::error::DecodeError;
 use crate::pipeline::output_map::OutputMap;
 use pixor_geometry::BevBox;
 
@@ -10,11 +11,15 @@ use pixor_geometry::BevBox;
 pub struct Candidate {
     /// Row-major index of the output cell: row × width + column.
     pub cell: usize,
+    /// The cell's score (the `cls` map's probability).
     pub score: f32,
+    /// The box the cell's regression values decode to, in the LiDAR frame.
     pub bbox: BevBox,
 }
 
-/// The decoding constants of a model, computed once.
+/// The decoding constants of a model, computed once: what turns the network's maps into
+/// scored boxes, as `pixor.config` defines them (useful alone where another runtime
+/// computed the maps).
 #[derive(Debug, Clone)]
 pub struct Decoder {
     map: OutputMap,
@@ -22,6 +27,8 @@ pub struct Decoder {
 }
 
 impl Decoder {
+    /// The decoder of `config`'s output grid, regression statistics, cell anchor and
+    /// `pre_nms_top_k`.
     pub fn new(config: &DetectorConfig) -> Self {
         Decoder {
             map: OutputMap::new(config),
@@ -29,6 +36,7 @@ impl Decoder {
         }
     }
 
+    /// Cells of the output grid, `H/4 × W/4`.
     pub fn cells(&self) -> usize {
         self.map.height * self.map.width
     }
@@ -51,14 +59,30 @@ impl Decoder {
     }
 
     /// Candidates of the cells scoring above `threshold`, the `pre_nms_top_k` best,
-    /// by descending score with ties by ascending cell index. `cls` is (1, 1, H, W),
-    /// `reg` (1, 6, H, W). NaN scores never pass the threshold; cells whose box is not
-    /// finite are dropped.
-    pub fn decode(&self, cls: &[f32], reg: &[f32], threshold: f32, out: &mut Vec<Candidate>) {
+    /// by descending score with ties by ascending cell index, into `out` (cleared first).
+    /// `cls` is (1, 1, H, W), `reg` (1, 6, H, W) of the output grid: maps of other
+    /// lengths are refused ([`DecodeError::MapLength`]). NaN scores never pass the
+    /// threshold; cells whose box is not finite are dropped. Costs a pass over `cls` and
+    /// a partial sort of the passing cells.
+    pub fn decode(
+        &self,
+        cls: &[f32],
+        reg: &[f32],
+        threshold: f32,
+        out: &mut Vec<Candidate>,
+    ) -> Result<(), DecodeError> {
         out.clear();
         let n = self.cells();
-        if cls.len() < n || reg.len() < REG_CHANNELS * n {
-            return;
+        for (map, values, expected) in [("cls", cls, n), ("reg", reg, REG_CHANNELS * n)] {
+            if values.len() != expected {
+                return Err(DecodeError::MapLength {
+                    map,
+                    actual: values.len(),
+                    expected,
+                    height: self.map.height,
+                    width: self.map.width,
+                });
+            }
         }
         let mut passing: Vec<(usize, f32)> = cls[..n]
             .iter()
@@ -81,6 +105,7 @@ impl Decoder {
                 .all(|v| v.is_finite());
             finite.then_some(Candidate { cell, score, bbox })
         }));
+        Ok(())
     }
 }
 
@@ -133,7 +158,9 @@ mod tests {
             reg[c * 6 + 4] = v;
         }
         let mut out = Vec::new();
-        Decoder::new(&config(CellAnchor::Center)).decode(&cls, &reg, 0.5, &mut out);
+        Decoder::new(&config(CellAnchor::Center))
+            .decode(&cls, &reg, 0.5, &mut out)
+            .unwrap();
         // Four cells pass; the two best are cells 1 and 4 (tied at 0.9, lower index first).
         assert_eq!(out.iter().map(|c| c.cell).collect::<Vec<_>>(), [1, 4]);
         let b = out[1].bbox;
@@ -148,7 +175,9 @@ mod tests {
             "{b:?}"
         );
 
-        Decoder::new(&config(CellAnchor::Corner)).decode(&cls, &reg, 0.5, &mut out);
+        Decoder::new(&config(CellAnchor::Corner))
+            .decode(&cls, &reg, 0.5, &mut out)
+            .unwrap();
         let b = out[1].bbox;
         assert!(
             (b.x - (0.4 + 0.1)).abs() < 1e-6 && (b.y - (-0.4 + 0.4 - 0.2)).abs() < 1e-6,
@@ -160,9 +189,36 @@ mod tests {
     fn nothing_passes_a_threshold_of_one_and_nan_never_passes() {
         let mut out = Vec::new();
         let d = Decoder::new(&config(CellAnchor::Center));
-        d.decode(&[1.0; 6], &[0.0; 36], 1.0, &mut out);
+        d.decode(&[1.0; 6], &[0.0; 36], 1.0, &mut out).unwrap();
         assert!(out.is_empty());
-        d.decode(&[f32::NAN; 6], &[0.0; 36], 0.0, &mut out);
+        d.decode(&[f32::NAN; 6], &[0.0; 36], 0.0, &mut out).unwrap();
         assert!(out.is_empty());
+    }
+
+    #[test]
+    fn maps_of_the_wrong_length_are_an_error_not_an_empty_result() {
+        let d = Decoder::new(&config(CellAnchor::Center));
+        let mut out = vec![];
+        for (cls, reg, map) in [
+            (5, 36, "cls"),
+            (7, 36, "cls"),
+            (6, 35, "reg"),
+            (6, 0, "reg"),
+        ] {
+            let e = d
+                .decode(&vec![0.9; cls], &vec![0.0; reg], 0.5, &mut out)
+                .unwrap_err();
+            let DecodeError::MapLength {
+                map: named,
+                actual,
+                expected,
+                height,
+                width,
+            } = e.clone();
+            assert_eq!((named, height, width), (map, 2, 3), "{e}");
+            assert_eq!(actual, if map == "cls" { cls } else { reg });
+            assert_eq!(expected, if map == "cls" { 6 } else { 36 });
+            assert!(e.to_string().contains("2x3"), "{e}");
+        }
     }
 }

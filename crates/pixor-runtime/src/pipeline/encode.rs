@@ -16,18 +16,27 @@ use crate::pipeline::output_map::OutputMap;
 use pixor_config::{DetectorConfig, REG_CHANNELS};
 use pixor_geometry::BevBox;
 
+/// Why a box has no regression target at a cell.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum EncodeError {
+    /// The cell is not on the output map.
     #[error("encode: cell (row {row}, column {col}) is outside the {height}x{width} output map")]
     CellOutsideMap {
+        /// The row asked for.
         row: usize,
+        /// The column asked for.
         col: usize,
+        /// Rows of the output map.
         height: usize,
+        /// Columns of the output map.
         width: usize,
     },
     #[error("encode: {0:?} has no regression target (a non-finite field or a size that is not positive)")]
+    /// A non-finite field, or a size that is not positive.
     InvalidBox(BevBox),
     #[error("encode: the targets of {0:?} overflow float32 under this normalization")]
+    /// A target beyond float32 under the model's normalization.
     Overflow(BevBox),
 }
 

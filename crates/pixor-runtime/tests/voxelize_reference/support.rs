@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use ndarray_npy::npy::header::Header;
 use ndarray_npy::ReadableElement;
 use pixor_config::{CellAnchor, DetectorConfig, OutOfRange, Resolution, Roi};
-use pixor_runtime::voxelize::VoxelStats;
+use pixor_runtime::VoxelStats;
 
 /// The contract is bit-exact: no element may differ at all.
 const MAX_DIFFERING_ELEMENTS: usize = 0;

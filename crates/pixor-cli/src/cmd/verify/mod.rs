@@ -11,14 +11,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use pixor_runtime::decode::Candidate;
-use pixor_runtime::{Backend, Detection, Detector, DetectorOptions, FrameResult, NetworkOutput};
+use pixor_runtime::{
+    Backend, Candidate, Detection, Detector, DetectorOptions, FrameResult, NetworkOutput,
+};
 use pixor_verify::{
     compare_detections, compare_map, compare_voxels, BoxSets, Decisions, ScoredBox,
 };
 
-use super::backend_args::OrtArgs;
 use super::detect::{check_unique_frames, expand_inputs, frame_name};
+use super::runtime_args::{KernelArgs, OrtArgs};
 use reference::VoxelReference;
 use report::{FrameReport, NetworkReport, Stage, Tolerances, VerifyReport};
 
@@ -32,6 +33,8 @@ pub struct VerifyArgs {
     inputs: Vec<PathBuf>,
     #[command(flatten)]
     ort: OrtArgs,
+    #[command(flatten)]
+    kernels: KernelArgs,
     /// Python with numpy for the voxelizer reference; default $PIXOR_PYTHON, else python3.
     #[arg(long)]
     python: Option<PathBuf>,
@@ -41,7 +44,7 @@ pub struct VerifyArgs {
     /// Override the model's NMS IoU threshold (both pipelines).
     #[arg(long)]
     nms_iou: Option<f32>,
-    /// Check tract on the exported graph as it is, without the sparse first convolution.
+    /// Check tract on the exported graph as it is, on tract's own kernels.
     #[arg(long)]
     plain_graph: bool,
     /// Threads for each runtime.
@@ -108,7 +111,7 @@ impl Pipelines {
                 return report;
             }
         };
-        let ((ours, mut ours_maps), (theirs, theirs_maps)) = match self.run_both(&points) {
+        let ((ours, ours_maps), (theirs, theirs_maps)) = match self.run_both(&points) {
             Ok(r) => r,
             Err(e) => {
                 report.error = Some(format!("network: {e:#}"));
@@ -129,12 +132,13 @@ impl Pipelines {
             }
             Err(e) => report.error = Some(format!("voxels: {e:#}")),
         }
+        let (mut ours_cls, ours_reg) = ours_maps.into_parts();
         if self.fault == Some(Stage::Network) {
-            perturb_peak(&mut ours_maps.cls);
+            perturb_peak(&mut ours_cls);
         }
         let (cls, reg) = (
-            compare_map("cls", &ours_maps.cls, &theirs_maps.cls),
-            compare_map("reg", &ours_maps.reg, &theirs_maps.reg),
+            compare_map("cls", &ours_cls, theirs_maps.cls()),
+            compare_map("reg", &ours_reg, theirs_maps.reg()),
         );
         let network_ok = same_input && cls.ok && reg.ok;
         report.network = Some(NetworkReport {
@@ -147,7 +151,7 @@ impl Pipelines {
         if self.fault == Some(Stage::Detections) {
             shift_first_box(&mut ours_boxes);
         }
-        let (score_threshold, nms_iou) = self.tract.thresholds();
+        let (score_threshold, nms_iou) = (self.tract.score_threshold(), self.tract.nms_iou());
         let decisions = Decisions {
             score_threshold: score_threshold as f64,
             nms_iou,
@@ -223,12 +227,16 @@ fn shift_first_box(boxes: &mut Vec<ScoredBox>) {
 pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let files = expand_inputs(&args.inputs)?;
     check_unique_frames(&files)?;
-    let options = |backend: Backend| DetectorOptions {
-        threads: args.threads as usize,
-        score_threshold: args.score_threshold,
-        nms_iou: args.nms_iou,
-        backend,
-        plain_graph: args.plain_graph,
+    let kernels = args.kernels.kernels()?;
+    let options = |backend: Backend| {
+        let mut options = DetectorOptions::default()
+            .with_threads(args.threads as usize)
+            .with_backend(backend)
+            .with_kernels(kernels)
+            .with_graph(super::detect::graph_mode(args.plain_graph));
+        options.score_threshold = args.score_threshold;
+        options.nms_iou = args.nms_iou;
+        options
     };
     let model = args.model.as_deref();
     let tract = crate::default_model::load_detector(model, &options(Backend::Tract))?;
@@ -245,9 +253,18 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         fault: args.inject_fault,
     };
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
-    let ours = match (pipelines.tract.sparse_stem_layers(), pipelines.tract.fused_conv_units()) {
-        (0, 0) => "tract (the graph as exported)".to_string(),
-        (stem, fused) => format!("tract (first {stem} convolution(s) sparse, {fused} convolution unit(s) and transposed convolution(s) by the runtime's kernels)"),
+    let summary = pipelines.tract.graph_summary();
+    let kernels = pipelines.tract.kernels();
+    let ours = match (
+        summary.sparse_stem_layers,
+        summary.fused_convs,
+        summary.fused_deconvs,
+    ) {
+        (0, 0, 0) => format!("tract (the graph as exported; {kernels} kernels)"),
+        (stem, convs, deconvs) => format!(
+            "tract (first {stem} convolution(s) sparse, {convs} convolution unit(s) and \
+             {deconvs} transposed convolution(s) by the runtime's {kernels} kernels)"
+        ),
     };
     let ok = frames.iter().all(|f| f.failed_stages.is_empty());
     let report = VerifyReport {

@@ -24,6 +24,7 @@ use tract_onnx::pb;
 use crate::pipeline::voxelize::VoxelColumns;
 
 use crate::kernels::stem_accumulate::Path;
+use crate::options::Kernels;
 use activity::Activity;
 use pattern::StemLayer;
 
@@ -97,7 +98,11 @@ fn relu_in_place(v: &mut [f32]) {
 impl SparseStem {
     /// The stem of `proto`, or `None` when the graph does not start with the pattern
     /// (the dense graph then runs as it is).
-    pub fn from_model(proto: &pb::ModelProto, config: &DetectorConfig) -> Option<Self> {
+    pub fn from_model(
+        proto: &pb::ModelProto,
+        config: &DetectorConfig,
+        isa: Kernels,
+    ) -> Option<Self> {
         let [_, channels, rows, columns] = config.input_shape;
         let layers = pattern::find(proto, channels)?;
         let mut background: Vec<Vec<f32>> = Vec::new();
@@ -117,7 +122,7 @@ impl SparseStem {
             background.push(acc);
         }
         Some(SparseStem {
-            path: Path::for_layers(&layers),
+            path: Path::for_layers(&layers, isa),
             activity: Activity::new(rows, columns, layers.len()),
             previous: vec![Vec::new(); layers.len()],
             layers,
@@ -176,6 +181,19 @@ impl SparseStem {
     /// Writes the stem's output for the voxelized `columns` into `out` (NCHW,
     /// [`Self::output_shape`]). `out` must be the buffer the previous call wrote, or `fresh`.
     pub fn run(&mut self, columns: &VoxelColumns, out: &mut [f32], fresh: bool) {
+        self.gather(columns);
+        self.compute(out, fresh);
+    }
+
+    /// As [`Self::run`], from a dense input tensor (NCHW, the graph's input shape): its
+    /// cells with a non-zero channel are the occupied ones, whatever their values.
+    pub fn run_dense(&mut self, bev: &[f32], out: &mut [f32], fresh: bool) {
+        self.gather_dense(bev);
+        self.compute(out, fresh);
+    }
+
+    /// The layers over the columns [`Self::gather`] (or [`Self::gather_dense`]) took.
+    fn compute(&mut self, out: &mut [f32], fresh: bool) {
         let plane = self.rows * self.columns;
         let last = self.layers.len() - 1;
         // The writes below split `out` into planes and ranges: a wrong length would
@@ -187,7 +205,6 @@ impl SparseStem {
             out.len(),
             self.output_shape()
         );
-        self.gather(columns);
         let occupied: Vec<u32> = self.occupied.iter().map(|o| o.0).collect();
         self.activity.compute(&occupied);
         let ranges = cell_ranges(plane);
@@ -197,8 +214,9 @@ impl SparseStem {
             let (background, previous, scratch) =
                 (&self.background[k], &self.previous[k], &self.scratch);
             // Range by range of cells, in parallel: the cells the last frame computed back
-            // to the background, then this frame's. (One thread over them took 4-12 ms a
-            // frame; a task per plane read every line of `scratch` once per plane.)
+            // to the background, then this frame's. (One thread over them was a large
+            // share of the stem; a task per plane read every line of `scratch` once per
+            // plane.)
             if k < last {
                 let mut pieces: Vec<&mut [f32]> = Vec::with_capacity(ranges.len());
                 let mut rest = &mut self.hidden[..];
@@ -286,6 +304,33 @@ impl SparseStem {
             self.occupied
                 .push((column.cell(), start, self.values.len() as u32));
             self.slots[column.cell() as usize] = self.occupied.len() as u32;
+        }
+    }
+
+    /// The cells of a dense NCHW tensor holding any non-zero value, and those values.
+    fn gather_dense(&mut self, bev: &[f32]) {
+        self.occupied.clear();
+        self.values.clear();
+        let cells = self.rows * self.columns;
+        let channels = self.layers[0].in_channels;
+        assert_eq!(
+            bev.len(),
+            channels * cells,
+            "sparse stem: a dense input of {} floats",
+            bev.len()
+        );
+        for cell in 0..cells {
+            let start = self.values.len() as u32;
+            self.values.extend(
+                (0..channels)
+                    .map(|c| (c as u32, bev[c * cells + cell]))
+                    .filter(|&(_, v)| v != 0.0),
+            );
+            if self.values.len() as u32 > start {
+                self.occupied
+                    .push((cell as u32, start, self.values.len() as u32));
+                self.slots[cell] = self.occupied.len() as u32;
+            }
         }
     }
 

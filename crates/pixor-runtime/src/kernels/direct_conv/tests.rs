@@ -97,10 +97,8 @@ fn reference(
 }
 
 fn check(g: Case, residual: bool, relu: bool, threads: usize) {
-    if !cpu_has_avx512() {
-        eprintln!(
-            "skipped: this CPU has no AVX-512, the runtime does not use the direct kernel here"
-        );
+    if !pixor_testkit::isa_runs_or_skip("direct convolution (AVX-512)", "avx512", cpu_has_avx512())
+    {
         return;
     }
     let (out_rows, out_columns) = g.geometry().output_grid((g.rows, g.columns));

@@ -70,8 +70,8 @@ fn check(
     padding: [usize; 2],
     threads: usize,
 ) {
-    if !crate::kernels::direct_conv::cpu_has_avx512() {
-        eprintln!("skipped: no AVX-512 on this CPU");
+    let runs = crate::kernels::direct_conv::cpu_has_avx512();
+    if !pixor_testkit::isa_runs_or_skip("transposed convolution (AVX-512)", "avx512", runs) {
         return;
     }
     let x = pseudo_random(in_channels * input.0 * input.1, 1);

@@ -26,7 +26,8 @@ use std::collections::TryReserveError;
 use rayon::prelude::*;
 
 use super::grid::{Grid, PointCode};
-use crate::environment::{self, SimdCap};
+use crate::kernels::cpu;
+use crate::options::Kernels;
 
 /// Points classified per rayon task; below this, splitting costs more than it saves.
 pub(super) const CHUNK: usize = 4096;
@@ -54,6 +55,8 @@ const _: () = assert!(BAND_SAMPLE <= CHUNK);
 /// (row * W + x index) and counts in that cell's mean.
 #[derive(Debug, Default)]
 pub(super) struct KeptPoints {
+    /// The classification path, chosen when the voxelizer was built.
+    pub path: Path,
     cells: Vec<u32>,
     slots: Vec<u32>,
     reflectances: Vec<f32>,
@@ -140,7 +143,7 @@ impl KeptPoints {
                 counts: &mut kept,
                 inner_bounds: &[],
             };
-            classify_chunk(grid, &sample.points, out);
+            classify_chunk(self.path, grid, &sample.points, out);
             let cells = &mut sample.cells[..kept[0]];
             cells.sort_unstable();
             let n = cells.len();
@@ -212,6 +215,7 @@ impl KeptPoints {
             self.cells.len() >= stretches * CHUNK && self.counts.len() == stretches,
             "reserve(points) comes first"
         );
+        let path = self.path;
         let KeptPoints {
             cells,
             slots,
@@ -231,6 +235,7 @@ impl KeptPoints {
             .map(|((((cells, slots), reflectances), points), counts)| {
                 counts.fill(0);
                 classify_chunk(
+                    path,
                     grid,
                     points,
                     ChunkOut {
@@ -246,21 +251,10 @@ impl KeptPoints {
     }
 }
 
-/// The name of the classification path this process runs: `avx512`, `sse4.1` or
-/// `portable` (see [`best_path`]).
-pub fn classification_path() -> &'static str {
-    match best_path() {
-        Path::Portable => "portable",
-        #[cfg(target_arch = "x86_64")]
-        Path::Sse41 => "sse4.1",
-        #[cfg(target_arch = "x86_64")]
-        Path::Avx512 => "avx512",
-    }
-}
-
 /// Which implementation classifies a chunk.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Path {
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(super) enum Path {
+    #[default]
     Portable,
     #[cfg(target_arch = "x86_64")]
     Sse41,
@@ -268,45 +262,27 @@ enum Path {
     Avx512,
 }
 
-/// Whether this CPU has what the AVX-512 path needs: AVX-512F, and POPCNT for counting
-/// lanes (without it each count is a dozen scalar instructions, a quarter of the loop).
-#[cfg(target_arch = "x86_64")]
-fn avx512_path_runs_here() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
-}
-
-/// The fastest path this CPU has, at most the one `PIXOR_VOXELIZE_SIMD` names
-/// (`sse4.1`, or `none` for the portable path), which lets a machine with AVX-512 run
-/// and measure what other CPUs run. Decided once a process. A value the variable does
-/// not take counts as unset here ([`crate::pipeline::voxelize::Voxelizer::new`] and the
-/// [`crate::Detector`] refuse it before any frame).
-fn best_path() -> Path {
-    static BEST: std::sync::OnceLock<Path> = std::sync::OnceLock::new();
-    *BEST.get_or_init(|| {
-        let cap = environment::voxelize_simd_cap().unwrap_or(SimdCap::Best);
-        if cap == SimdCap::Portable {
-            return Path::Portable;
-        }
+impl Path {
+    /// The path the kernel choice `isa` (resolved, and runnable here) classifies with:
+    /// the AVX-512 one for AVX-512, SSE4.1 for AVX2 (which every AVX2 CPU has), the
+    /// portable loop otherwise.
+    pub fn for_kernels(isa: Kernels) -> Path {
         #[cfg(target_arch = "x86_64")]
-        {
-            if avx512_path_runs_here() && cap == SimdCap::Best {
-                return Path::Avx512;
+        match isa {
+            Kernels::Avx512 if cpu::has_avx512() => return Path::Avx512,
+            Kernels::Avx2 | Kernels::Avx512 if std::arch::is_x86_feature_detected!("sse4.1") => {
+                return Path::Sse41
             }
-            if std::arch::is_x86_feature_detected!("sse4.1") {
-                return Path::Sse41;
-            }
+            _ => {}
         }
+        let _ = isa;
         Path::Portable
-    })
+    }
 }
 
 /// The kept points of `points` (at most [`CHUNK`]) to the front of their band's stretch
 /// of `out`, whose counts start at zero; the tally of the others.
-fn classify_chunk(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
-    classify_chunk_with(best_path(), grid, points, out)
-}
-
-fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
+fn classify_chunk(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let bands = out.inner_bounds.len() + 1;
     assert!(
         points.len() <= CHUNK && out.counts.len() == bands,
@@ -333,7 +309,7 @@ fn classify_chunk_with(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkO
         #[cfg(target_arch = "x86_64")]
         Path::Avx512 => {
             assert!(
-                avx512_path_runs_here(),
+                cpu::has_avx512(),
                 "the AVX-512 path on a CPU without AVX-512F and POPCNT"
             );
             unsafe { avx512::classify(grid, points, out) }

@@ -1,6 +1,7 @@
 //! The last frame's occupied columns as the sparse stem reads them: no dense tensor needed.
 
 use super::columns::{set_bits, Column, Frame};
+use super::VoxelizeError;
 
 /// The occupied BEV columns of the frame a [`super::Voxelizer`] last voxelized: every
 /// cell of its tensor that is not zero, with what the tensor holds there.
@@ -12,6 +13,8 @@ pub struct VoxelColumns<'a> {
     pub(super) flag_channels: usize,
     /// Cells of one plane, H * W.
     pub(super) cells: usize,
+    /// The voxelizer's tensor shape.
+    pub(super) shape: [usize; 4],
 }
 
 /// One occupied column: the tensor's values at one BEV cell.
@@ -26,6 +29,7 @@ impl<'a> VoxelColumns<'a> {
         self.frame.len()
     }
 
+    /// Whether no cell holds a kept point.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -44,16 +48,17 @@ impl<'a> VoxelColumns<'a> {
     }
 
     /// Writes the columns into `bev`, a zeroed NCHW tensor of the voxelizer's shape:
-    /// the dense tensor of the same frame, bit for bit.
-    ///
-    /// # Panics
-    /// If `bev` is not `(flag channels + 1) * H * W` floats long.
-    pub fn write_into(&self, bev: &mut [f32]) {
-        assert_eq!(
-            bev.len(),
-            (self.flag_channels + 1) * self.cells,
-            "a dense tensor of the voxelizer's shape"
-        );
+    /// the dense tensor of the same frame, bit for bit. Another length is refused
+    /// ([`VoxelizeError::BufferLength`]) and nothing is written.
+    pub fn write_into(&self, bev: &mut [f32]) -> Result<(), VoxelizeError> {
+        let expected = (self.flag_channels + 1) * self.cells;
+        if bev.len() != expected {
+            return Err(VoxelizeError::BufferLength {
+                actual: bev.len(),
+                expected,
+                shape: self.shape,
+            });
+        }
         for column in self.iter() {
             let cell = column.cell() as usize;
             for channel in column.flag_channels() {
@@ -61,6 +66,7 @@ impl<'a> VoxelColumns<'a> {
             }
             bev[self.flag_channels * self.cells + cell] = column.mean_reflectance();
         }
+        Ok(())
     }
 }
 

@@ -13,7 +13,7 @@ use super::{classify_portable, ChunkOut, Grid, Tally, CHUNK, MAX_BANDS, PREFETCH
 /// block with no point in the grid's x range stops after x, and a band the block keeps
 /// no point in is not written (a sweep's consecutive points rarely change band). The
 /// last `len % 16` points go by the portable path. `out` is as
-/// [`super::classify_chunk_with`] checks it.
+/// [`super::classify_chunk`] checks it.
 #[target_feature(enable = "avx512f,popcnt")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;

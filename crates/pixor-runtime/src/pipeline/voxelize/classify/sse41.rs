@@ -36,7 +36,7 @@ const PACK: [[u8; 16]; 16] = {
 /// unsigned numbers: the sign bit flipped); a quad whose kept points share a band (all
 /// but a few in a sweep) packs them to the front with one byte shuffle per column and
 /// stores them whole, the others go lane by lane. The last `len % 4` points go by the
-/// portable path. `out` is as [`super::classify_chunk_with`] checks it.
+/// portable path. `out` is as [`super::classify_chunk`] checks it.
 #[target_feature(enable = "sse4.1")]
 pub(super) unsafe fn classify(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let [x_min, y_min, z_min] = grid.origin;

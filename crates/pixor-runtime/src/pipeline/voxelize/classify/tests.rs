@@ -132,7 +132,7 @@ fn run(
             counts: &mut counts,
             inner_bounds,
         };
-        tally = tally.merge(classify_chunk_with(path, grid, chunk, out));
+        tally = tally.merge(classify_chunk(path, grid, chunk, out));
         let kept = (0..bands)
             .flat_map(|b| (b * CHUNK..b * CHUNK + counts[b]).map(move |i| (b, i)))
             .map(|(b, i)| (b, cells[i], slots[i], reflectances[i].to_bits()))
@@ -243,14 +243,12 @@ fn the_sse_path_keeps_what_the_scalar_definition_keeps() {
 
 #[test]
 fn the_avx512_path_keeps_what_the_scalar_definition_keeps() {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if !avx512_path_runs_here() {
-            eprintln!("skipped: this CPU has no AVX-512, the runtime classifies with SSE4.1 here");
-            return;
-        }
-        check_path(Path::Avx512);
+    let runs = cpu::has_avx512();
+    if !pixor_testkit::isa_runs_or_skip("voxelizer classification (AVX-512)", "avx512", runs) {
+        return;
     }
+    #[cfg(target_arch = "x86_64")]
+    check_path(Path::Avx512);
 }
 
 #[test]
@@ -315,7 +313,7 @@ fn a_full_chunk_in_the_last_band_stays_within_its_stretch() {
     #[cfg(target_arch = "x86_64")]
     {
         paths.push(Path::Sse41);
-        if avx512_path_runs_here() {
+        if cpu::has_avx512() {
             paths.push(Path::Avx512);
         }
     }
@@ -334,7 +332,7 @@ fn a_full_chunk_in_the_last_band_stays_within_its_stretch() {
             counts: &mut counts,
             inner_bounds,
         };
-        let tally = classify_chunk_with(path, &grid, &points, out);
+        let tally = classify_chunk(path, &grid, &points, out);
         assert_eq!(
             (tally, counts.as_slice()),
             (Tally::default(), &[0, 0, CHUNK][..]),
