@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command (README): sets up the Python verification environment if it is
-# missing, runs every Rust and Python test with the references required, and ends with
-# the list of checks this host could not run (an instruction set it lacks).
+# missing, runs every Rust and Python test with the references required and the
+# examples, and ends with the list of checks this host could not run (an instruction
+# set it lacks).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import onnx, onnxruntime, numpy, shapely" 2>/dev/null; then
@@ -15,4 +16,5 @@ PIXOR_SKIP_LOG="$(mktemp)"
 export PIXOR_SKIP_LOG
 trap 'rm -f "$PIXOR_SKIP_LOG"' EXIT
 cargo test --workspace --locked
+bash tools/run_examples.sh
 bash tools/skipped.sh "$PIXOR_SKIP_LOG"
