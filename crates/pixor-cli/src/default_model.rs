@@ -3,7 +3,8 @@
 //! given no model.
 //!
 //! Embedded rather than looked up beside the executable so that an installed `pixor` finds
-//! cars with nothing else on disk; at about 3 MB it costs little.
+//! cars with nothing else on disk; at about 3 MB it costs little. `assets/pixor-sim.onnx`
+//! is a link to the repository's file, so that the packaged crate carries it too.
 
 use std::path::Path;
 
@@ -12,7 +13,8 @@ use pixor_runtime::{Detector, DetectorOptions, RuntimeError};
 /// How errors and reports name the built-in model.
 pub const NAME: &str = "models/pixor-sim.onnx (built in)";
 
-pub const BYTES: &[u8] = include_bytes!("../../../models/pixor-sim.onnx");
+/// The model file's bytes.
+pub const BYTES: &[u8] = include_bytes!("../assets/pixor-sim.onnx");
 
 /// The model of a command's `--model PATH`, or the built-in one when it was left out.
 pub fn load_detector(

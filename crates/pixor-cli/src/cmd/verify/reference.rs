@@ -6,7 +6,7 @@ use std::process::Command;
 use anyhow::{bail, Context};
 use ndarray_npy::ReadNpyExt;
 
-const SCRIPT: &str = include_str!("../../../../../tools/voxelize_reference.py");
+const SCRIPT: &str = include_str!("../../../assets/voxelize_reference.py");
 
 /// A Python interpreter with numpy, and a scratch folder holding the script, the
 /// model's config and one frame's tensor at a time (85 MB for the paper's grid).

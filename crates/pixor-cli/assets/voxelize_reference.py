@@ -1,0 +1,1 @@
+../../../tools/voxelize_reference.py
