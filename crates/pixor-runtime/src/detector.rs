@@ -10,7 +10,7 @@ use pixor_geometry::BevBox;
 use tract_linalg::multithread::Executor;
 use tract_onnx::prelude::Tensor;
 
-use crate::backends::{Backend, NetworkOutput, Runner, Setup};
+use crate::backends::{Backend, NetworkOutput, ProfileInput, Runner, Setup};
 use crate::error::{ModelError, ModelErrorKind, NetworkError, OptionsError, RuntimeError};
 use crate::options::{DetectorOptions, Kernels, Threads};
 use crate::pipeline::decode::{Candidate, Decoder};
@@ -311,11 +311,22 @@ impl Detector {
         runs: usize,
     ) -> Result<NetworkProfile, RuntimeError> {
         let pool = Arc::clone(&self.pool);
+        let shape = self.config.input_shape;
         pool.install(|| {
+            if self.network.reads_columns() {
+                self.has_columns = false;
+                self.voxelizer.voxelize_columns(points)?;
+                self.has_columns = true;
+                let columns = self.voxelizer.columns();
+                return Ok(self
+                    .network
+                    .profile(ProfileInput::Columns(&columns), shape, runs)?);
+            }
             let mut bev = self.voxelizer.tensor()?;
             self.voxelizer.voxelize(points, &mut bev)?;
-            let shape = self.config.input_shape;
-            Ok(self.network.profile(bev.as_slice(), shape, runs)?)
+            Ok(self
+                .network
+                .profile(ProfileInput::Dense(bev.as_slice()), shape, runs)?)
         })
     }
 

@@ -121,7 +121,7 @@ pub enum GraphMode {
 
 /// Which instruction set the runtime's own kernels use: the direct convolutions, the
 /// transposed convolutions, the sparse stem's multiply-accumulate and the voxelizer's
-/// point classification.
+/// point classification, each written once and instantiated for every path.
 ///
 /// [`Kernels::Auto`] takes the best the CPU has; naming one forces it, so that a machine
 /// can run, test and measure what other CPUs run. Forcing one the CPU (or the build's
@@ -140,8 +140,8 @@ pub enum Kernels {
     Avx2,
     /// aarch64 with NEON.
     Neon,
-    /// No explicit SIMD: what the compiler makes of plain Rust, and tract's own kernels
-    /// for the convolutions. Runs everywhere.
+    /// No explicit SIMD: the same kernels over plain Rust arrays, whatever the compiler
+    /// makes of them. Runs everywhere; the slowest.
     Portable,
 }
 

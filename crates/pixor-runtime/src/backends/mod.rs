@@ -103,6 +103,14 @@ impl NetworkOutput {
     }
 }
 
+/// What a profiled network starts from: the voxelizer's columns (a network that reads
+/// them), or a dense tensor.
+#[derive(Clone, Copy)]
+pub(crate) enum ProfileInput<'a> {
+    Columns(&'a VoxelColumns<'a>),
+    Dense(&'a [f32]),
+}
+
 /// How a network is built: the choices of [`crate::DetectorOptions`], resolved.
 pub(crate) struct Setup<'a> {
     pub isa: Kernels,
@@ -283,11 +291,11 @@ impl Runner {
         Ok(output)
     }
 
-    /// Times every node of the plan on `input` (dense), `runs` times; the stem, where
-    /// there is one, as one node ahead of them.
+    /// Times every node of the plan on `input`, `runs` times; the stem, where there is
+    /// one, as one node ahead of them (reading the columns, as frames run it).
     pub(crate) fn profile(
         &mut self,
-        input: &[f32],
+        input: ProfileInput<'_>,
         shape: [usize; 4],
         runs: usize,
     ) -> Result<NetworkProfile, NetworkError> {
@@ -313,15 +321,23 @@ impl Runner {
                 for run in 0..runs.max(1) {
                     let started = Instant::now();
                     let fresh = run == 0 && first_fresh;
-                    write_f32(&mut out, |slice| stem.run_dense(input, slice, fresh))?;
+                    write_f32(&mut out, |slice| match input {
+                        ProfileInput::Columns(columns) => stem.run(columns, slice, fresh),
+                        ProfileInput::Dense(bev) => stem.run_dense(bev, slice, fresh),
+                    })?;
                     stem_times.push(started.elapsed());
                 }
                 out
             }
-            None => Tensor::from_shape(&shape, input).map_err(|_| NetworkError::Allocation {
-                what: "the input tensor",
-                shape: shape.to_vec(),
-            })?,
+            None => {
+                let ProfileInput::Dense(bev) = input else {
+                    unreachable!("a network without a stem reads a dense tensor");
+                };
+                Tensor::from_shape(&shape, bev).map_err(|_| NetworkError::Allocation {
+                    what: "the input tensor",
+                    shape: shape.to_vec(),
+                })?
+            }
         };
         let mut nodes = Vec::new();
         let mut totals = vec![std::time::Duration::ZERO; runs];

@@ -9,14 +9,13 @@
 
 use std::sync::Arc;
 
-use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::pb;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 
 use crate::error::ModelErrorKind;
+use crate::graph::fused_conv::on_tract_threads;
 use crate::graph::onnx::{attr, float_tensor, ints};
-use crate::kernels::direct_conv;
 use crate::kernels::direct_deconv::DirectDeconv;
 use crate::options::Kernels;
 
@@ -35,23 +34,19 @@ pub(crate) struct FusedDeconv {
 }
 
 /// Every 3×3 stride-2 `ConvTranspose` with padding 1 (and output padding 0 or 1), one
-/// group, no dilation and constant weights; none where the kernel path `isa` does not
-/// run the direct kernels ([`direct_conv::runs_on`]).
+/// group, no dilation and constant weights, its kernel packed for the kernel path `isa`.
 pub(crate) fn find(proto: &pb::ModelProto, isa: Kernels) -> Vec<DeconvUnit> {
     let Some(graph) = proto.graph.as_ref() else {
         return Vec::new();
     };
-    if !direct_conv::runs_on(isa) {
-        return Vec::new();
-    }
     graph
         .node
         .iter()
-        .filter_map(|node| unit(graph, node))
+        .filter_map(|node| unit(graph, node, isa))
         .collect()
 }
 
-fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
+fn unit(graph: &pb::GraphProto, node: &pb::NodeProto, isa: Kernels) -> Option<DeconvUnit> {
     let all = |name: &str, v: i64| ints(node, name).is_none_or(|x| x.iter().all(|&d| d == v));
     let plain = node.op_type == "ConvTranspose"
         && ints(node, "kernel_shape").as_deref() == Some(&[3, 3][..])
@@ -87,7 +82,14 @@ fn unit(graph: &pb::GraphProto, node: &pb::NodeProto) -> Option<DeconvUnit> {
         }
         None => vec![0.0; out_channels],
     };
-    let kernel = DirectDeconv::new(in_channels, out_channels, &weights, &bias, output_padding)?;
+    let kernel = DirectDeconv::new(
+        in_channels,
+        out_channels,
+        &weights,
+        &bias,
+        output_padding,
+        isa,
+    )?;
     let op = FusedDeconv {
         name: node.name.clone(),
         kernel: Arc::new(kernel),
@@ -144,9 +146,10 @@ impl Op for FusedDeconv {
     fn info(&self) -> TractResult<Vec<String>> {
         let k = &self.kernel;
         Ok(vec![format!(
-            "{}→{} 3×3 stride 2 transposed, AVX-512 direct",
+            "{}→{} 3×3 stride 2 transposed, {} direct",
             k.in_channels(),
-            k.out_channels()
+            k.out_channels(),
+            k.isa()
         )])
     }
 
@@ -198,16 +201,7 @@ impl EvalOp for FusedDeconv {
         };
         let mut y_view = out.try_as_plain_ram_mut()?;
         let y = y_view.as_slice_mut::<f32>()?;
-        let executor = current_tract_executor();
-        let threads = match &executor {
-            Executor::SingleThread => 1,
-            Executor::MultiThread(pool) => pool.current_num_threads(),
-            Executor::RayonGlobal => rayon::current_num_threads(),
-        };
-        match executor {
-            Executor::MultiThread(pool) => pool.install(|| self.kernel.run(input, x, y, threads)),
-            _ => self.kernel.run(input, x, y, threads),
-        }
+        on_tract_threads(|threads| self.kernel.run(input, x, y, threads));
         Ok(tvec!(out.into_tvalue()))
     }
 }
@@ -225,16 +219,12 @@ mod tests {
     }
 
     #[test]
-    fn the_golden_models_two_upsamplings_are_taken_and_spliced_where_the_kernel_runs() {
+    fn the_golden_models_two_upsamplings_are_taken_and_spliced_on_every_path() {
         let proto = golden();
         let config = crate::graph::model::read_config(&proto).unwrap();
         for isa in crate::kernels::paths_under_test("transposed convolutions spliced") {
             let units = find(&proto, isa);
             let names: Vec<&str> = units.iter().map(|u| u.op.name.as_str()).collect();
-            if !direct_conv::runs_on(isa) {
-                assert!(names.is_empty(), "{isa}: {names:?}");
-                continue;
-            }
             assert_eq!(names, ["backbone.deconv1", "backbone.deconv2"], "{isa}");
             // Both replaced in tract's model (a splice that silently fell back to tract,
             // say after tract renamed its outlets, would leave the numerical tests passing).
@@ -257,7 +247,10 @@ mod tests {
             .iter()
             .find(|n| n.op_type == "ConvTranspose")
             .unwrap();
-        assert!(unit(graph, deconv).is_some(), "the unchanged node is taken");
+        assert!(
+            unit(graph, deconv, Kernels::Portable).is_some(),
+            "the unchanged node is taken"
+        );
         let with = |name: &str, ints: Vec<i64>| {
             let mut node = deconv.clone();
             node.attribute.retain(|a| a.name != name);
@@ -277,7 +270,7 @@ mod tests {
             ("output_shape", vec![10, 10]),
         ] {
             assert!(
-                unit(graph, &with(name, value.clone())).is_none(),
+                unit(graph, &with(name, value.clone()), Kernels::Portable).is_none(),
                 "{name} {value:?} is taken"
             );
         }
@@ -289,7 +282,10 @@ mod tests {
             r#type: pb::attribute_proto::AttributeType::Int as i32,
             ..Default::default()
         });
-        assert!(unit(graph, &grouped).is_none(), "group 2 is taken");
+        assert!(
+            unit(graph, &grouped, Kernels::Portable).is_none(),
+            "group 2 is taken"
+        );
         let mut same = deconv.clone();
         same.attribute.push(pb::AttributeProto {
             name: "auto_pad".into(),
@@ -297,11 +293,14 @@ mod tests {
             r#type: pb::attribute_proto::AttributeType::String as i32,
             ..Default::default()
         });
-        assert!(unit(graph, &same).is_none(), "auto_pad SAME_UPPER is taken");
+        assert!(
+            unit(graph, &same, Kernels::Portable).is_none(),
+            "auto_pad SAME_UPPER is taken"
+        );
         let mut computed_weights = deconv.clone();
         computed_weights.input[1] = "not_an_initializer".into();
         assert!(
-            unit(graph, &computed_weights).is_none(),
+            unit(graph, &computed_weights, Kernels::Portable).is_none(),
             "weights that are not an initializer are taken"
         );
     }

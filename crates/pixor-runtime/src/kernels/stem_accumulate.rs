@@ -1,85 +1,26 @@
 //! The stem's multiply-accumulate: for each (input channel, value), a row of weights into a cell's outputs.
 //!
 //! This is where the stem spends its time (the second layer reads 32 channels over nine
-//! taps at every cell within two of a point, some 20% of a KITTI sweep's grid). The
-//! portable loop compiles to the x86-64 baseline's four-lane SSE; on the AVX-512 path
-//! a cell's outputs stay in 16-lane registers through a tap's inputs (four sets of sums
-//! of up to four vectors each), with fused multiply-adds. The two round differently
-//! (fused or not, summed in another order), within the tolerances `pixor verify` checks
-//! the stem with.
+//! taps at every cell within two of a point, some 20% of a KITTI sweep's grid). Written
+//! once over [`Simd`]: a cell's outputs stay in registers through a tap's inputs, in up
+//! to four sets of sums that take the inputs in turn and are added at the end (one set
+//! would chain every multiply-add of a cell on the one before it). Widths that are not a
+//! whole number of vectors, or wider than eight, take the scalar definition,
+//! [`accumulate_portable`]. The paths round differently (fused or not, summed in
+//! another order), within the tolerances `pixor verify` checks the stem with.
 
-use crate::graph::sparse_stem::pattern::StemLayer;
-use crate::options::Kernels;
+use crate::kernels::simd::Simd;
 
-/// Which multiply-accumulate a stem runs, chosen once when it is built.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Path {
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
-
-impl Path {
-    /// AVX-512 where the kernel path `isa` is AVX-512 and the layers' widths suit it (a
-    /// multiple of 16, at most 64).
-    pub fn for_layers(layers: &[StemLayer], isa: Kernels) -> Path {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let widths_suit = layers
-                .iter()
-                .all(|l| l.out_channels % 16 == 0 && (16..=64).contains(&l.out_channels));
-            if widths_suit && crate::kernels::direct_conv::runs_on(isa) {
-                return Path::Avx512;
-            }
-        }
-        let _ = (layers, isa);
-        Path::Portable
-    }
-}
-
-impl StemLayer {
-    /// `Σ_c W[tap][c][..] × input[c]` added to `acc` (`out_channels` long).
-    #[inline]
-    pub fn accumulate(
-        &self,
-        path: Path,
-        tap: usize,
-        input: impl Iterator<Item = (usize, f32)>,
-        acc: &mut [f32],
-    ) {
-        let width = self.in_channels * self.out_channels;
-        let block = &self.weights[tap * width..(tap + 1) * width];
-        match path {
-            Path::Portable => accumulate_portable(block, self.out_channels, input, acc),
-            #[cfg(target_arch = "x86_64")]
-            Path::Avx512 => {
-                // Checked here, not trusted to whoever built the Path (std caches it:
-                // one load a call). Widths other than 16, 32, 48 and 64 are refused by
-                // the kernel's length assert, not unsafe.
-                assert!(
-                    std::arch::is_x86_feature_detected!("avx512f"),
-                    "the stem's AVX-512 path on a CPU without it"
-                );
-                // SAFETY: AVX-512F is present (asserted just above).
-                unsafe {
-                    match self.out_channels {
-                        16 => accumulate_avx512::<1>(block, input, acc),
-                        32 => accumulate_avx512::<2>(block, input, acc),
-                        48 => accumulate_avx512::<3>(block, input, acc),
-                        _ => accumulate_avx512::<4>(block, input, acc),
-                    }
-                }
-            }
-        }
-    }
-}
-
-fn accumulate_portable(
+/// The definition: `acc[o] += Σ_c value_c × block[c * out + o]` over the `(c, value)`
+/// pairs of `input`, in order, unfused. `block` holds `out = acc.len()` weights per
+/// input channel.
+#[inline]
+pub(crate) fn accumulate_portable(
     block: &[f32],
-    out_channels: usize,
     input: impl Iterator<Item = (usize, f32)>,
     acc: &mut [f32],
 ) {
+    let out_channels = acc.len();
     for (c, v) in input {
         let w = &block[c * out_channels..(c + 1) * out_channels];
         for (a, &w) in acc.iter_mut().zip(w) {
@@ -88,146 +29,309 @@ fn accumulate_portable(
     }
 }
 
-/// `acc` is `16 * VECTORS` outputs; `block` a row of as many weights per input channel.
-/// Four sets of sums, taking the inputs in turn, summed at the end: one set would chain
-/// every multiply-add of a cell on the one before it (four cycles each; the second
-/// layer's 288 a cell took 1,150 cycles that way).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn accumulate_avx512<const VECTORS: usize>(
+/// As [`accumulate_portable`], on `S`'s vectors where the width suits them.
+///
+/// # Safety
+/// Runs inside [`crate::kernels::simd::dispatch`] for `S`.
+#[inline(always)]
+pub(crate) unsafe fn accumulate<S: Simd>(
     block: &[f32],
     input: impl Iterator<Item = (usize, f32)>,
     acc: &mut [f32],
 ) {
-    use std::arch::x86_64::*;
-    let width = 16 * VECTORS;
+    let width = acc.len();
+    if !width.is_multiple_of(S::LANES) {
+        return accumulate_portable(block, input, acc);
+    }
+    // Sets of sums × vectors within about half the register file.
+    match width / S::LANES {
+        1 => sums::<S, 1, 4>(block, input, acc),
+        2 => sums::<S, 2, 4>(block, input, acc),
+        3 => sums::<S, 3, 2>(block, input, acc),
+        4 => sums::<S, 4, 2>(block, input, acc),
+        5 => sums::<S, 5, 1>(block, input, acc),
+        6 => sums::<S, 6, 1>(block, input, acc),
+        7 => sums::<S, 7, 1>(block, input, acc),
+        8 => sums::<S, 8, 1>(block, input, acc),
+        _ => accumulate_portable(block, input, acc),
+    }
+}
+
+/// `acc` is `V` vectors of outputs; `block` a row of as many weights per input channel.
+/// `SETS` sets of sums take the inputs in turn and are added at the end.
+#[inline(always)]
+unsafe fn sums<S: Simd, const V: usize, const SETS: usize>(
+    block: &[f32],
+    mut input: impl Iterator<Item = (usize, f32)>,
+    acc: &mut [f32],
+) {
+    let lanes = S::LANES;
+    let width = lanes * V;
     assert_eq!(
         acc.len(),
         width,
-        "stem accumulate: {} outputs for {VECTORS} vectors",
+        "stem accumulate: {} outputs for {V} vectors",
         acc.len()
     );
-    let mut sums = [[_mm512_setzero_ps(); VECTORS]; 4];
-    for (v, sum) in sums[0].iter_mut().enumerate() {
-        // SAFETY: acc holds 16 * VECTORS floats (asserted above).
-        *sum = unsafe { _mm512_loadu_ps(acc.as_ptr().add(16 * v)) };
+    let mut sets = [[S::zero(); V]; SETS];
+    for (v, sum) in sets[0].iter_mut().enumerate() {
+        // acc holds `width` floats (asserted above).
+        *sum = S::load(acc.as_ptr().add(lanes * v));
     }
-    let add = |sums: &mut [__m512; VECTORS], (c, value): (usize, f32)| {
-        let row = &block[c * width..(c + 1) * width];
-        let broadcast = _mm512_set1_ps(value);
-        for (v, sum) in sums.iter_mut().enumerate() {
-            // SAFETY: row is 16 * VECTORS floats (a checked slice); AVX-512F is enabled
-            // for this function.
-            *sum = unsafe {
-                _mm512_fmadd_ps(broadcast, _mm512_loadu_ps(row.as_ptr().add(16 * v)), *sum)
-            };
-        }
-    };
-    let mut input = input;
-    // Four steps a round, one per set; the compiler unrolls the inner loop, which keeps
-    // each set in its registers.
+    // SETS steps a round, one per set; the compiler unrolls the loop over sets, which
+    // keeps each set in its registers.
     'inputs: loop {
-        for set in &mut sums {
-            let Some(item) = input.next() else {
+        for set in &mut sets {
+            let Some((c, value)) = input.next() else {
                 break 'inputs;
             };
-            add(set, item);
+            let row = &block[c * width..(c + 1) * width];
+            let broadcast = S::splat(value);
+            for (v, sum) in set.iter_mut().enumerate() {
+                // `row` is `width` floats (a checked slice).
+                *sum = S::mul_add(broadcast, S::load(row.as_ptr().add(lanes * v)), *sum);
+            }
         }
     }
-    let [a, b, c, d] = &sums;
-    for (v, (((&a, &b), &c), &d)) in a.iter().zip(b).zip(c).zip(d).enumerate() {
-        let total = _mm512_add_ps(_mm512_add_ps(a, b), _mm512_add_ps(c, d));
-        // SAFETY: as the loads above.
-        unsafe { _mm512_storeu_ps(acc.as_mut_ptr().add(16 * v), total) };
+    for v in 0..V {
+        let mut total = sets[0][v];
+        for set in &sets[1..] {
+            total = S::add(total, set[v]);
+        }
+        S::store(acc.as_mut_ptr().add(lanes * v), total);
+    }
+}
+
+/// How many cells [`accumulate_cells`] takes at once for outputs `width` wide on `S`
+/// (cells × vectors within about half the register file); 0 where it takes none.
+pub(crate) fn group_cells<S: Simd>(width: usize) -> usize {
+    if !width.is_multiple_of(S::LANES) {
+        return 0;
+    }
+    match width / S::LANES {
+        1 => 8,
+        2 | 3 => 4,
+        4 => 2,
+        8 => 1,
+        _ => 0,
+    }
+}
+
+/// For each of the cells, as many as [`group_cells`] says, `acc[i][o] += Σ_c inputs[i][c] ×
+/// block[c * out + o]` over every input channel, unfused in the portable definition:
+/// dense inputs (the stem's hidden layer), so the cells share each weight row's loads.
+/// `acc` holds the cells' outputs one after the other, `out` each; each of `inputs`
+/// points at `in_channels` floats. Returns false (and does nothing) where the width
+/// does not suit `S`'s vectors: the caller takes [`accumulate`] cell by cell then.
+///
+/// # Safety
+/// Runs inside [`crate::kernels::simd::dispatch`] for `S`; every pointer in `inputs`
+/// has `in_channels` readable floats.
+#[inline(always)]
+pub(crate) unsafe fn accumulate_cells<S: Simd>(
+    block: &[f32],
+    inputs: &[*const f32],
+    in_channels: usize,
+    acc: &mut [f32],
+) -> bool {
+    let cells = inputs.len();
+    let width = acc.len() / cells.max(1);
+    let takes = cells > 0 && cells == group_cells::<S>(width) && width * cells == acc.len();
+    if !takes || block.len() < in_channels * width {
+        return false;
+    }
+    match (width / S::LANES, cells) {
+        (1, 8) => cells_sums::<S, 1, 8>(block, inputs, in_channels, acc),
+        (2, 4) => cells_sums::<S, 2, 4>(block, inputs, in_channels, acc),
+        (3, 4) => cells_sums::<S, 3, 4>(block, inputs, in_channels, acc),
+        (4, 2) => cells_sums::<S, 4, 2>(block, inputs, in_channels, acc),
+        (8, 1) => cells_sums::<S, 8, 1>(block, inputs, in_channels, acc),
+        _ => return false,
+    }
+    true
+}
+
+/// `N` cells of `V` vectors of outputs each; `block` a row of `V` vectors of weights per
+/// input channel, loaded once for all the cells.
+#[inline(always)]
+unsafe fn cells_sums<S: Simd, const V: usize, const N: usize>(
+    block: &[f32],
+    inputs: &[*const f32],
+    in_channels: usize,
+    acc: &mut [f32],
+) {
+    let lanes = S::LANES;
+    let width = lanes * V;
+    let mut sums = [[S::zero(); V]; N];
+    let mut rows = [std::ptr::null(); N];
+    for (i, (sum, row)) in sums.iter_mut().zip(&mut rows).enumerate() {
+        *row = inputs[i];
+        for (v, s) in sum.iter_mut().enumerate() {
+            // `acc` holds N rows of `width` floats (checked by the caller).
+            *s = S::load(acc.as_ptr().add(i * width + lanes * v));
+        }
+    }
+    let w = block.as_ptr();
+    for c in 0..in_channels {
+        let mut weights = [S::zero(); V];
+        for (v, wv) in weights.iter_mut().enumerate() {
+            // `block` holds `in_channels` rows of `width` floats (checked by the caller).
+            *wv = S::load(w.add(c * width + lanes * v));
+        }
+        for (sum, row) in sums.iter_mut().zip(&rows) {
+            let value = S::splat(*row.add(c));
+            for v in 0..V {
+                sum[v] = S::mul_add(value, weights[v], sum[v]);
+            }
+        }
+    }
+    for (i, sum) in sums.iter().enumerate() {
+        for (v, s) in sum.iter().enumerate() {
+            S::store(acc.as_mut_ptr().add(i * width + lanes * v), *s);
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernels::simd::{dispatch, WithSimd};
 
-    fn layer(in_channels: usize, out_channels: usize) -> StemLayer {
-        let weights = (0..9 * in_channels * out_channels)
+    fn weights(in_channels: usize, out_channels: usize) -> Vec<f32> {
+        (0..in_channels * out_channels)
             .map(|i| ((i * 7919 % 1013) as f32 / 1013.0) - 0.5)
-            .collect();
-        StemLayer {
-            in_channels,
-            out_channels,
-            weights,
-            bias: vec![0.0; out_channels],
-            output: String::new(),
+            .collect()
+    }
+
+    struct Accumulate<'a> {
+        block: &'a [f32],
+        input: &'a [(usize, f32)],
+        acc: Vec<f32>,
+    }
+
+    impl WithSimd for Accumulate<'_> {
+        type Output = Vec<f32>;
+        #[inline(always)]
+        fn with_simd<S: Simd>(mut self) -> Vec<f32> {
+            // SAFETY: run by `dispatch` for `S`.
+            unsafe { accumulate::<S>(self.block, self.input.iter().copied(), &mut self.acc) };
+            self.acc
         }
     }
 
-    /// Both paths against the sum in f64: they differ from it only by rounding (fused
-    /// or not, in another order), bounded by the number and sizes of the terms.
-    #[test]
-    fn every_width_the_vector_path_takes_agrees_with_the_portable_loop() {
-        let runs = crate::kernels::cpu::has_avx512();
-        if !pixor_testkit::isa_runs_or_skip("stem multiply-accumulate (AVX-512)", "avx512", runs) {
-            return;
+    /// The cells at once, as many as the path takes for `out` outputs, on fixed inputs;
+    /// `None` where it takes none.
+    struct Cells<'a> {
+        block: &'a [f32],
+        inputs: &'a [Vec<f32>],
+        in_channels: usize,
+        start: &'a [f32],
+        out: usize,
+    }
+
+    impl WithSimd for Cells<'_> {
+        type Output = Option<(usize, Vec<f32>)>;
+        #[inline(always)]
+        fn with_simd<S: Simd>(self) -> Self::Output {
+            let cells = group_cells::<S>(self.out);
+            if cells == 0 {
+                return None;
+            }
+            let rows: Vec<*const f32> = self.inputs[..cells].iter().map(|r| r.as_ptr()).collect();
+            let mut acc = self.start[..cells * self.out].to_vec();
+            // SAFETY: run by `dispatch` for `S`; each input has `in_channels` floats.
+            let done =
+                unsafe { accumulate_cells::<S>(self.block, &rows, self.in_channels, &mut acc) };
+            assert!(done, "{cells} cells of {} outputs were refused", self.out);
+            Some((cells, acc))
         }
-        #[cfg(target_arch = "x86_64")]
-        {
-            for out in [16, 32, 48, 64] {
-                let l = layer(38, out);
-                // Lengths that leave each of the four sets of sums last, and none.
-                let inputs: Vec<Vec<(usize, f32)>> = [0usize, 1, 4, 11, 38]
-                    .iter()
-                    .map(|&n| {
-                        (0..n)
-                            .map(|i| ((i * 5) % 38, ((i * 37 % 19) as f32 - 9.0) / 7.0))
-                            .collect()
+    }
+
+    /// The cells at once against the definition cell by cell, within the same bound.
+    #[test]
+    fn cells_at_once_agree_with_the_definition_cell_by_cell() {
+        for isa in crate::kernels::paths_under_test("stem multiply-accumulate, cells at once") {
+            let mut taken = 0;
+            for out in [4, 8, 12, 16, 24, 32, 48, 64, 128] {
+                let in_channels = 37;
+                let block = weights(in_channels, out);
+                let inputs: Vec<Vec<f32>> = (0..8)
+                    .map(|i| {
+                        let value = |c: usize| ((c * 7 + i * 3) % 11) as f32 / 5.0 - 1.0;
+                        (0..in_channels).map(value).collect()
                     })
                     .collect();
-                for (tap, input) in [0, 4, 8]
-                    .into_iter()
-                    .flat_map(|tap| inputs.iter().map(move |input| (tap, input)))
-                {
-                    let start: Vec<f32> = (0..out).map(|o| o as f32 * 0.01).collect();
-                    let (mut portable, mut vector) = (start.clone(), start.clone());
-                    l.accumulate(Path::Portable, tap, input.iter().copied(), &mut portable);
-                    l.accumulate(Path::Avx512, tap, input.iter().copied(), &mut vector);
+                let start: Vec<f32> = (0..8 * out).map(|o| o as f32 * 0.001).collect();
+                let job = Cells {
+                    block: &block,
+                    inputs: &inputs,
+                    in_channels,
+                    start: &start,
+                    out,
+                };
+                let Some((cells, ours)) = dispatch(isa, job) else {
+                    continue;
+                };
+                taken += 1;
+                for i in 0..cells {
                     for o in 0..out {
-                        let exact: f64 = start[o] as f64
-                            + input
-                                .iter()
-                                .map(|&(c, v)| {
-                                    v as f64 * l.weights[tap * 38 * out + c * out + o] as f64
-                                })
-                                .sum::<f64>();
-                        let bound = (input.len() as f64 + 2.0)
-                            * f32::EPSILON as f64
-                            * (start[o].abs() as f64
-                                + input
-                                    .iter()
-                                    .map(|&(c, v)| {
-                                        (v as f64 * l.weights[tap * 38 * out + c * out + o] as f64)
-                                            .abs()
-                                    })
-                                    .sum::<f64>());
-                        let n = input.len();
-                        assert!((vector[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: vector {} exact {exact}", vector[o]);
-                        assert!((portable[o] as f64 - exact).abs() <= bound, "width {out}, tap {tap}, {n} inputs, output {o}: portable {} exact {exact}", portable[o]);
+                        let term = |c: usize| inputs[i][c] as f64 * block[c * out + o] as f64;
+                        let exact =
+                            start[i * out + o] as f64 + (0..in_channels).map(term).sum::<f64>();
+                        let magnitude = start[i * out + o].abs() as f64
+                            + (0..in_channels).map(|c| term(c).abs()).sum::<f64>();
+                        let bound = (in_channels as f64 + 2.0) * f32::EPSILON as f64 * magnitude;
+                        let got = ours[i * out + o] as f64;
+                        assert!(
+                            (got - exact).abs() <= bound,
+                            "{isa}: {out} wide, cell {i}, output {o}: {got} against {exact}"
+                        );
                     }
                 }
             }
+            assert!(
+                taken >= 3,
+                "{isa}: the kernel took only {taken} of the widths"
+            );
         }
     }
 
+    /// Every path against the sum in f64: they differ from it only by rounding (fused
+    /// or not, in another order), bounded by the number and sizes of the terms.
     #[test]
-    fn the_vector_path_is_chosen_where_it_runs_and_the_widths_suit_it() {
-        for isa in Kernels::available() {
-            assert_eq!(Path::for_layers(&[layer(38, 24)], isa), Path::Portable);
-            let wide = [layer(38, 32), layer(32, 80)];
-            assert_eq!(Path::for_layers(&wide, isa), Path::Portable);
-            let suits = [layer(38, 32), layer(32, 32)];
-            #[cfg(target_arch = "x86_64")]
-            if isa == Kernels::Avx512 {
-                assert_eq!(Path::for_layers(&suits, isa), Path::Avx512);
-                continue;
+    fn every_path_and_width_agrees_with_the_sum() {
+        for isa in crate::kernels::paths_under_test("stem multiply-accumulate") {
+            // Whole vectors on every path (8, 16, ..., 64), others scalar (24 on
+            // AVX-512, 12 on all but NEON), one too wide for vectors (136).
+            for out in [4, 8, 12, 16, 24, 32, 48, 64, 136] {
+                let block = weights(38, out);
+                // Lengths that leave each of the four sets of sums last, and none.
+                for n in [0usize, 1, 4, 11, 38] {
+                    let input: Vec<(usize, f32)> = (0..n)
+                        .map(|i| ((i * 5) % 38, ((i * 37 % 19) as f32 - 9.0) / 7.0))
+                        .collect();
+                    let start: Vec<f32> = (0..out).map(|o| o as f32 * 0.01).collect();
+                    let job = Accumulate {
+                        block: &block,
+                        input: &input,
+                        acc: start.clone(),
+                    };
+                    let ours = dispatch(isa, job);
+                    for o in 0..out {
+                        let terms = input
+                            .iter()
+                            .map(|&(c, v)| v as f64 * block[c * out + o] as f64);
+                        let exact: f64 = start[o] as f64 + terms.clone().sum::<f64>();
+                        let magnitude = start[o].abs() as f64 + terms.map(f64::abs).sum::<f64>();
+                        let bound = (n as f64 + 2.0) * f32::EPSILON as f64 * magnitude;
+                        assert!(
+                            (ours[o] as f64 - exact).abs() <= bound,
+                            "{isa}: width {out}, {n} inputs, output {o}: {} against {exact}",
+                            ours[o]
+                        );
+                    }
+                }
             }
-            assert_eq!(Path::for_layers(&suits, isa), Path::Portable, "{isa}");
         }
     }
 }

@@ -23,7 +23,10 @@ use tract_onnx::pb;
 
 use crate::pipeline::voxelize::VoxelColumns;
 
-use crate::kernels::stem_accumulate::Path;
+use crate::kernels::simd::{dispatch, Simd, WithSimd};
+use crate::kernels::stem_accumulate::{
+    accumulate, accumulate_cells, accumulate_portable, group_cells,
+};
 use crate::options::Kernels;
 use activity::Activity;
 use pattern::StemLayer;
@@ -45,7 +48,8 @@ pub struct SparseStem {
     /// The non-zero (channel, value)s of the occupied columns.
     values: Vec<(u32, f32)>,
     activity: Activity,
-    path: Path,
+    /// The kernel path of the multiply-accumulate.
+    isa: Kernels,
     /// What the last frame computed, per layer: the cells to put back.
     previous: Vec<Vec<u32>>,
     scratch: Vec<f32>,
@@ -110,9 +114,8 @@ impl SparseStem {
             let mut acc = layer.bias.clone();
             if let Some(input) = background.last() {
                 for tap in 0..9 {
-                    layer.accumulate(
-                        Path::Portable,
-                        tap,
+                    accumulate_portable(
+                        layer.tap(tap),
                         input.iter().copied().enumerate(),
                         &mut acc,
                     );
@@ -122,7 +125,7 @@ impl SparseStem {
             background.push(acc);
         }
         Some(SparseStem {
-            path: Path::for_layers(&layers, isa),
+            isa,
             activity: Activity::new(rows, columns, layers.len()),
             previous: vec![Vec::new(); layers.len()],
             layers,
@@ -341,55 +344,189 @@ impl SparseStem {
         let width = layer.out_channels;
         self.scratch.clear();
         self.scratch.resize(active.len() * width, 0.0);
-        let (rows, columns) = (self.rows as isize, self.columns as isize);
-        let (slots, occupied, values, hidden, path) = (
-            &self.slots,
-            &self.occupied,
-            &self.values,
-            &self.hidden,
-            self.path,
-        );
         let hidden_width = if k > 0 {
             self.layers[k - 1].out_channels
         } else {
             0
         };
+        let inputs = LayerInputs {
+            layer,
+            first: k == 0,
+            rows: self.rows as isize,
+            columns: self.columns as isize,
+            slots: &self.slots,
+            occupied: &self.occupied,
+            values: &self.values,
+            hidden: &self.hidden,
+            hidden_width,
+            zeros: vec![0.0; hidden_width],
+        };
+        let isa = self.isa;
+        // The hidden layer's dense inputs: several cells at once, sharing each weight
+        // row's loads, where the kernel path takes this width; otherwise a task of a few
+        // cells, one by one (a dispatch each task, not each cell).
+        let shared = if k > 0 {
+            dispatch(isa, GroupCells(width))
+        } else {
+            0
+        };
+        let group = if shared > 1 { shared } else { CELLS_A_TASK };
         self.scratch
-            .par_chunks_mut(width)
-            .zip(active.par_iter())
-            .for_each(|(acc, &cell)| {
-                acc.copy_from_slice(&layer.bias);
-                let (y, x) = (
-                    (cell as usize / self.columns) as isize,
-                    (cell as usize % self.columns) as isize,
+            .par_chunks_mut(width * group)
+            .zip(active.par_chunks(group))
+            .for_each(|(acc, cells)| {
+                dispatch(
+                    isa,
+                    CellGroup {
+                        inputs: &inputs,
+                        cells,
+                        acc,
+                        shared,
+                    },
                 );
-                for ky in 0..3isize {
-                    let ny = y + ky - 1;
-                    if !(0..rows).contains(&ny) {
-                        continue;
-                    }
-                    for kx in 0..3isize {
-                        let nx = x + kx - 1;
-                        if !(0..columns).contains(&nx) {
-                            continue;
+            });
+    }
+}
+
+/// Cells a task of the first layer (or of a layer the grouped kernel does not take).
+const CELLS_A_TASK: usize = 16;
+
+/// How many cells of outputs `width` wide the path takes at once ([`group_cells`]).
+struct GroupCells(usize);
+
+impl WithSimd for GroupCells {
+    type Output = usize;
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self) -> usize {
+        group_cells::<S>(self.0)
+    }
+}
+
+/// A group of active cells: of the hidden layer, as many as the path takes at once
+/// (`shared`), computed together (bias, the nine taps' multiply-accumulates of every cell
+/// at once, ReLU); otherwise, or for the last group if shorter, cell by cell.
+struct CellGroup<'a> {
+    inputs: &'a LayerInputs<'a>,
+    cells: &'a [u32],
+    acc: &'a mut [f32],
+    shared: usize,
+}
+
+impl WithSimd for CellGroup<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self) {
+        let CellGroup {
+            inputs,
+            cells,
+            acc,
+            shared,
+        } = self;
+        let layer = inputs.layer;
+        let width = layer.out_channels;
+        if inputs.first || shared < 2 || cells.len() != shared {
+            for (acc, &cell) in acc.chunks_mut(width).zip(cells) {
+                Cell { inputs, cell, acc }.with_simd::<S>();
+            }
+            return;
+        }
+        for row in acc.chunks_mut(width) {
+            row.copy_from_slice(&layer.bias);
+        }
+        let (rows, columns) = (inputs.rows, inputs.columns);
+        let w = inputs.hidden_width;
+        let zeros = inputs.zeros.as_ptr();
+        let mut neighbours = [zeros; 8];
+        for tap in 0..9 {
+            let (ky, kx) = ((tap / 3) as isize, (tap % 3) as isize);
+            for (pointer, &cell) in neighbours.iter_mut().zip(cells) {
+                let (ny, nx) = (
+                    cell as isize / columns + ky - 1,
+                    cell as isize % columns + kx - 1,
+                );
+                *pointer = if (0..rows).contains(&ny) && (0..columns).contains(&nx) {
+                    inputs.hidden[(ny * columns + nx) as usize * w..].as_ptr()
+                } else {
+                    zeros
+                };
+            }
+            // SAFETY: `dispatch` runs this for `S`; every pointer has `w` floats (a hidden
+            // row, or the zero row of `w`).
+            let taken = unsafe {
+                accumulate_cells::<S>(layer.tap(tap), &neighbours[..cells.len()], w, acc)
+            };
+            debug_assert!(taken, "a group of the size the path takes");
+        }
+        relu_in_place(acc);
+    }
+}
+
+/// What a layer reads at a cell's neighbours.
+struct LayerInputs<'a> {
+    layer: &'a StemLayer,
+    /// The first layer reads the occupied columns' values, the second the hidden layer.
+    first: bool,
+    rows: isize,
+    columns: isize,
+    slots: &'a [u32],
+    occupied: &'a [(u32, u32, u32)],
+    values: &'a [(u32, f32)],
+    hidden: &'a [f32],
+    hidden_width: usize,
+    /// `hidden_width` zeros: a neighbour outside the grid.
+    zeros: Vec<f32>,
+}
+
+/// One active cell of a layer: bias, the nine taps' multiply-accumulates, ReLU, into `acc`.
+struct Cell<'a> {
+    inputs: &'a LayerInputs<'a>,
+    cell: u32,
+    acc: &'a mut [f32],
+}
+
+impl WithSimd for Cell<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self) {
+        let Cell { inputs, cell, acc } = self;
+        let layer = inputs.layer;
+        acc.copy_from_slice(&layer.bias);
+        let (rows, columns) = (inputs.rows, inputs.columns);
+        let (y, x) = (cell as isize / columns, cell as isize % columns);
+        for ky in 0..3isize {
+            let ny = y + ky - 1;
+            if !(0..rows).contains(&ny) {
+                continue;
+            }
+            for kx in 0..3isize {
+                let nx = x + kx - 1;
+                if !(0..columns).contains(&nx) {
+                    continue;
+                }
+                let (n, tap) = ((ny * columns + nx) as usize, (ky * 3 + kx) as usize);
+                let block = layer.tap(tap);
+                // SAFETY: `dispatch` runs this for `S`.
+                unsafe {
+                    if inputs.first {
+                        let slot = inputs.slots[n];
+                        if slot != 0 {
+                            let (_, start, end) = inputs.occupied[slot as usize - 1];
+                            let column = inputs.values[start as usize..end as usize]
+                                .iter()
+                                .map(|&(c, v)| (c as usize, v));
+                            accumulate::<S>(block, column, acc);
                         }
-                        let (n, tap) = ((ny * columns + nx) as usize, (ky * 3 + kx) as usize);
-                        if k == 0 {
-                            let slot = slots[n];
-                            if slot != 0 {
-                                let (_, start, end) = occupied[slot as usize - 1];
-                                let column = values[start as usize..end as usize]
-                                    .iter()
-                                    .map(|&(c, v)| (c as usize, v));
-                                layer.accumulate(path, tap, column, acc);
-                            }
-                        } else {
-                            let input = &hidden[n * hidden_width..(n + 1) * hidden_width];
-                            layer.accumulate(path, tap, input.iter().copied().enumerate(), acc);
-                        }
+                    } else {
+                        let w = inputs.hidden_width;
+                        let input = &inputs.hidden[n * w..(n + 1) * w];
+                        accumulate::<S>(block, input.iter().copied().enumerate(), acc);
                     }
                 }
-                relu_in_place(acc);
-            });
+            }
+        }
+        relu_in_place(acc);
     }
 }

@@ -17,6 +17,14 @@ pub(crate) struct StemLayer {
     pub output: String,
 }
 
+impl StemLayer {
+    /// Tap `tap`'s (`ky * 3 + kx`) weights, `[c_in][c_out]`.
+    pub fn tap(&self, tap: usize) -> &[f32] {
+        let width = self.in_channels * self.out_channels;
+        &self.weights[tap * width..(tap + 1) * width]
+    }
+}
+
 /// The unit reading `input` (with `in_channels` channels), if it is one.
 fn unit(graph: &pb::GraphProto, input: &str, in_channels: usize) -> Option<StemLayer> {
     let conv = sole_consumer(graph, input)?;

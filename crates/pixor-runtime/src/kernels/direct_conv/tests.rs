@@ -1,4 +1,5 @@
-//! The AVX-512 direct convolution against a plain loop over the definition.
+//! The direct convolution, on every kernel path this host runs, against a plain loop
+//! over the definition.
 
 use super::*;
 
@@ -97,17 +98,23 @@ fn reference(
 }
 
 fn check(g: Case, residual: bool, relu: bool, threads: usize) {
-    if !pixor_testkit::isa_runs_or_skip("direct convolution (AVX-512)", "avx512", cpu_has_avx512())
-    {
-        return;
+    for isa in crate::kernels::paths_under_test("direct convolution") {
+        check_on(isa, g, residual, relu, threads, false);
+        if residual {
+            check_on(isa, g, residual, relu, threads, true);
+        }
     }
+}
+
+/// `in_place`: the residual given in the output buffer, summed into it.
+fn check_on(isa: Kernels, g: Case, residual: bool, relu: bool, threads: usize, in_place: bool) {
     let (out_rows, out_columns) = g.geometry().output_grid((g.rows, g.columns));
     let plane = out_rows * out_columns;
     let x = pseudo_random(g.in_channels * g.rows * g.columns, 1);
     let w = pseudo_random(g.out_channels * g.in_channels * g.kernel * g.kernel, 2);
     let b = pseudo_random(g.out_channels, 3);
     let r = residual.then(|| pseudo_random(g.out_channels * plane, 4));
-    let conv = DirectConv::new(g.geometry(), &w, &b, relu).expect("a shape the kernel takes");
+    let conv = DirectConv::new(g.geometry(), &w, &b, relu, isa).expect("a shape the kernel takes");
     // A guard past the output: a tile that stored a padding channel or pixel would
     // overwrite it.
     const GUARD: usize = 4096;
@@ -117,10 +124,18 @@ fn check(g: Case, residual: bool, relu: bool, threads: usize) {
         .build()
         .unwrap();
     let (out, guard) = buffer.split_at_mut(g.out_channels * plane);
-    pool.install(|| conv.run((g.rows, g.columns), &x, r.as_deref(), out, threads));
+    let given = match (&r, in_place) {
+        (Some(r), true) => {
+            out.copy_from_slice(r);
+            Residual::InOutput
+        }
+        (Some(r), false) => Residual::Separate(r),
+        (None, _) => Residual::None,
+    };
+    pool.install(|| conv.run((g.rows, g.columns), &x, given, out, threads));
     assert!(
         guard.iter().all(|v| v.is_nan()),
-        "{g:?}: wrote past the output"
+        "{isa}: {g:?}: wrote past the output"
     );
     let out = &buffer[..g.out_channels * plane];
     let expected = reference(g, &x, &w, &b, r.as_deref(), relu);
@@ -128,7 +143,7 @@ fn check(g: Case, residual: bool, relu: bool, threads: usize) {
     for (i, (&got, &(want, magnitude))) in out.iter().zip(&expected).enumerate() {
         assert!(
             (got - want).abs() <= RELATIVE_TOLERANCE * magnitude.max(1e-6),
-            "{g:?} residual {residual} relu {relu}: element {i} (channel {}, pixel {}) is {got}, expected {want}",
+            "{isa}: {g:?} residual {residual} (in place {in_place}) relu {relu}: element {i} (channel {}, pixel {}) is {got}, expected {want}",
             i / plane,
             i % plane
         );
@@ -329,7 +344,14 @@ fn shapes_the_kernel_does_not_take_are_refused() {
         stride: 1,
     };
     assert!(
-        DirectConv::new(g, &vec![0.0; 8 * 4 * 25], &[0.0; 8], false).is_none(),
+        DirectConv::new(
+            g,
+            &vec![0.0; 8 * 4 * 25],
+            &[0.0; 8],
+            false,
+            Kernels::Portable
+        )
+        .is_none(),
         "5×5"
     );
     let g = ConvGeometry {
@@ -338,16 +360,37 @@ fn shapes_the_kernel_does_not_take_are_refused() {
         ..g
     };
     assert!(
-        DirectConv::new(g, &vec![0.0; 8 * 4 * 9], &[0.0; 8], false).is_none(),
+        DirectConv::new(
+            g,
+            &vec![0.0; 8 * 4 * 9],
+            &[0.0; 8],
+            false,
+            Kernels::Portable
+        )
+        .is_none(),
         "stride 3"
     );
     let g = ConvGeometry { stride: 1, ..g };
     assert!(
-        DirectConv::new(g, &vec![0.0; 8 * 4 * 9 - 1], &[0.0; 8], false).is_none(),
+        DirectConv::new(
+            g,
+            &vec![0.0; 8 * 4 * 9 - 1],
+            &[0.0; 8],
+            false,
+            Kernels::Portable
+        )
+        .is_none(),
         "weights one short"
     );
     assert!(
-        DirectConv::new(g, &vec![0.0; 8 * 4 * 9], &[0.0; 7], false).is_none(),
+        DirectConv::new(
+            g,
+            &vec![0.0; 8 * 4 * 9],
+            &[0.0; 7],
+            false,
+            Kernels::Portable
+        )
+        .is_none(),
         "bias one short"
     );
 }

@@ -1,4 +1,5 @@
-//! The AVX-512 transposed convolution against a scatter loop over ONNX's definition.
+//! The transposed convolution, on every kernel path this host runs, against a scatter
+//! loop over ONNX's definition.
 
 use super::*;
 use crate::kernels::direct_conv::tests::pseudo_random;
@@ -70,14 +71,23 @@ fn check(
     padding: [usize; 2],
     threads: usize,
 ) {
-    let runs = crate::kernels::direct_conv::cpu_has_avx512();
-    if !pixor_testkit::isa_runs_or_skip("transposed convolution (AVX-512)", "avx512", runs) {
-        return;
+    for isa in crate::kernels::paths_under_test("transposed convolution") {
+        check_on(isa, in_channels, out_channels, input, padding, threads);
     }
+}
+
+fn check_on(
+    isa: Kernels,
+    in_channels: usize,
+    out_channels: usize,
+    input: (usize, usize),
+    padding: [usize; 2],
+    threads: usize,
+) {
     let x = pseudo_random(in_channels * input.0 * input.1, 1);
     let w = pseudo_random(in_channels * out_channels * 9, 2);
     let b = pseudo_random(out_channels, 3);
-    let deconv = DirectDeconv::new(in_channels, out_channels, &w, &b, padding)
+    let deconv = DirectDeconv::new(in_channels, out_channels, &w, &b, padding, isa)
         .expect("a 3×3 stride-2 deconvolution");
     let (expected, grid) = reference(in_channels, out_channels, input, padding, &x, &w, &b);
     assert_eq!(
@@ -96,14 +106,14 @@ fn check(
     pool.install(|| deconv.run(input, &x, out, threads));
     assert!(
         guard.iter().all(|g| g.is_nan()),
-        "{in_channels}→{out_channels} over {input:?}: wrote past the output"
+        "{isa}: {in_channels}→{out_channels} over {input:?}: wrote past the output"
     );
     for (k, (&got, &(want, scale))) in out.iter().zip(&expected).enumerate() {
         let plane = grid.0 * grid.1;
         let (o, oy, ox) = (k / plane, k % plane / grid.1, k % grid.1);
         assert!(
             (got - want).abs() <= RELATIVE_TOLERANCE * scale.max(1e-6),
-            "{in_channels}→{out_channels} over {input:?}, padding {padding:?}, {threads} threads: channel {o} ({oy}, {ox}) is {got}, expected {want}"
+            "{isa}: {in_channels}→{out_channels} over {input:?}, padding {padding:?}, {threads} threads: channel {o} ({oy}, {ox}) is {got}, expected {want}"
         );
     }
 }
@@ -128,15 +138,39 @@ fn output_channels_off_the_block_and_many_input_channels() {
 #[test]
 fn shapes_it_does_not_take_are_refused() {
     assert!(
-        DirectDeconv::new(2, 3, &[0.0; 2 * 3 * 9 - 1], &[0.0; 3], [0, 0]).is_none(),
+        DirectDeconv::new(
+            2,
+            3,
+            &[0.0; 2 * 3 * 9 - 1],
+            &[0.0; 3],
+            [0, 0],
+            Kernels::Portable
+        )
+        .is_none(),
         "weights one short"
     );
     assert!(
-        DirectDeconv::new(2, 3, &[0.0; 2 * 3 * 9], &[0.0; 2], [0, 0]).is_none(),
+        DirectDeconv::new(
+            2,
+            3,
+            &[0.0; 2 * 3 * 9],
+            &[0.0; 2],
+            [0, 0],
+            Kernels::Portable
+        )
+        .is_none(),
         "bias one short"
     );
     assert!(
-        DirectDeconv::new(2, 3, &[0.0; 2 * 3 * 9], &[0.0; 3], [2, 0]).is_none(),
+        DirectDeconv::new(
+            2,
+            3,
+            &[0.0; 2 * 3 * 9],
+            &[0.0; 3],
+            [2, 0],
+            Kernels::Portable
+        )
+        .is_none(),
         "output padding 2"
     );
 }

@@ -3,30 +3,26 @@
 //! Each chunk of points writes its kept points, in file order, to the front of one
 //! stretch of the output per band of cells (the band the point's cell lies in), column by
 //! column (cells, slots, reflectances), so that a band's points can be read without
-//! looking at the others'. The scalar
-//! [`Grid::classify`] is the portable path and the definition the vector paths are
-//! tested against; on x86-64 sixteen points at a time go through AVX-512 where the CPU
-//! has it, four through SSE4.1 otherwise. The vector paths transpose the points into one
-//! vector per coordinate, so that one subtract, one divide and one floor per axis give
-//! the lanes' indices with the same IEEE results as the scalar path, and they have no
-//! branch on whether a point is kept (kept and dropped points interleave in no pattern a
-//! predictor learns), only one on whether a whole vector lies outside the grid's x range:
-//! the half of each laser ring behind the sensor comes in long runs of those, which
-//! then skip the y and z divisions and the stores.
+//! looking at the others'. The scalar [`Grid::classify`] is the definition the vector
+//! path is tested against; the vector path (`vector.rs`, written once over the kernels'
+//! `Simd` and run on the detector's kernel path) takes a vector's worth of points at a
+//! time, transposed into one vector per coordinate, so that one subtract, one divide and
+//! one floor per axis give the lanes' indices with the same IEEE results as the scalar
+//! definition. It has no branch on whether a point is kept (kept and dropped points
+//! interleave in no pattern a predictor learns), only one on whether a whole vector lies
+//! outside the grid's x range: the half of each laser ring behind the sensor comes in
+//! long runs of those, which then skip the y and z divisions and the stores.
 
-#[cfg(target_arch = "x86_64")]
-mod avx512;
-#[cfg(target_arch = "x86_64")]
-mod sse41;
 #[cfg(test)]
 mod tests;
+mod vector;
 
 use std::collections::TryReserveError;
 
 use rayon::prelude::*;
 
 use super::grid::{Grid, PointCode};
-use crate::kernels::cpu;
+use crate::kernels::simd::dispatch;
 use crate::options::Kernels;
 
 /// Points classified per rayon task; below this, splitting costs more than it saves.
@@ -55,8 +51,8 @@ const _: () = assert!(BAND_SAMPLE <= CHUNK);
 /// (row * W + x index) and counts in that cell's mean.
 #[derive(Debug, Default)]
 pub(super) struct KeptPoints {
-    /// The classification path, chosen when the voxelizer was built.
-    pub path: Path,
+    /// The kernel path of the classification, chosen when the voxelizer was built.
+    pub isa: Kernels,
     cells: Vec<u32>,
     slots: Vec<u32>,
     reflectances: Vec<f32>,
@@ -143,7 +139,7 @@ impl KeptPoints {
                 counts: &mut kept,
                 inner_bounds: &[],
             };
-            classify_chunk(self.path, grid, &sample.points, out);
+            classify_chunk(self.isa, grid, &sample.points, out);
             let cells = &mut sample.cells[..kept[0]];
             cells.sort_unstable();
             let n = cells.len();
@@ -215,7 +211,7 @@ impl KeptPoints {
             self.cells.len() >= stretches * CHUNK && self.counts.len() == stretches,
             "reserve(points) comes first"
         );
-        let path = self.path;
+        let isa = self.isa;
         let KeptPoints {
             cells,
             slots,
@@ -235,7 +231,7 @@ impl KeptPoints {
             .map(|((((cells, slots), reflectances), points), counts)| {
                 counts.fill(0);
                 classify_chunk(
-                    path,
+                    isa,
                     grid,
                     points,
                     ChunkOut {
@@ -251,38 +247,10 @@ impl KeptPoints {
     }
 }
 
-/// Which implementation classifies a chunk.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub(super) enum Path {
-    #[default]
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Sse41,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
-
-impl Path {
-    /// The path the kernel choice `isa` (resolved, and runnable here) classifies with:
-    /// the AVX-512 one for AVX-512, SSE4.1 for AVX2 (which every AVX2 CPU has), the
-    /// portable loop otherwise.
-    pub fn for_kernels(isa: Kernels) -> Path {
-        #[cfg(target_arch = "x86_64")]
-        match isa {
-            Kernels::Avx512 if cpu::has_avx512() => return Path::Avx512,
-            Kernels::Avx2 | Kernels::Avx512 if std::arch::is_x86_feature_detected!("sse4.1") => {
-                return Path::Sse41
-            }
-            _ => {}
-        }
-        let _ = isa;
-        Path::Portable
-    }
-}
-
 /// The kept points of `points` (at most [`CHUNK`]) to the front of their band's stretch
-/// of `out`, whose counts start at zero; the tally of the others.
-fn classify_chunk(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
+/// of `out`, whose counts start at zero; the tally of the others. On the kernel path
+/// `isa` (resolved).
+fn classify_chunk(isa: Kernels, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let bands = out.inner_bounds.len() + 1;
     assert!(
         points.len() <= CHUNK && out.counts.len() == bands,
@@ -294,31 +262,11 @@ fn classify_chunk(path: Path, grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -
             .all(|&l| l >= bands * CHUNK),
         "a stretch per band"
     );
-    match path {
-        Path::Portable => classify_portable(grid, points, out),
-        // SAFETY (both): the assert just before checks the CPU feature the callee needs
-        // (cached by std, so the check costs a load per chunk).
-        #[cfg(target_arch = "x86_64")]
-        Path::Sse41 => {
-            assert!(
-                std::arch::is_x86_feature_detected!("sse4.1"),
-                "the SSE4.1 path on a CPU without it"
-            );
-            unsafe { sse41::classify(grid, points, out) }
-        }
-        #[cfg(target_arch = "x86_64")]
-        Path::Avx512 => {
-            assert!(
-                cpu::has_avx512(),
-                "the AVX-512 path on a CPU without AVX-512F and POPCNT"
-            );
-            unsafe { avx512::classify(grid, points, out) }
-        }
-    }
+    dispatch(isa, vector::Classify { grid, points, out })
 }
 
 /// As [`classify_chunk`], point by point, from the counts `out` holds.
-fn classify_portable(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
+pub(super) fn classify_portable(grid: &Grid, points: &[[f32; 4]], out: ChunkOut) -> Tally {
     let mut tally = Tally::default();
     for point in points {
         match grid.classify(point) {

@@ -47,7 +47,7 @@ use pixor_config::{ConfigError, DetectorConfig};
 
 use crate::error::OptionsError;
 use crate::options::Kernels;
-use classify::{KeptPoints, Path};
+use classify::KeptPoints;
 use columns::Columns;
 use grid::Grid;
 
@@ -209,7 +209,7 @@ impl Voxelizer {
         let columns = Columns::new(grid.cells(), grid.flag_channels())
             .map_err(allocation("per-cell column scratch", grid.cells()))?;
         let mut kept = KeptPoints::default();
-        kept.path = Path::for_kernels(kernels);
+        kept.isa = kernels;
         Ok(Voxelizer {
             grid,
             kept,

@@ -110,7 +110,7 @@ type Kept = (usize, u32, u32, u32);
 
 /// Per chunk of [`CHUNK`], the kept points of `points` on `path` band by band, and the tally.
 fn run(
-    path: Path,
+    path: Kernels,
     grid: &Grid,
     points: &[[f32; 4]],
     inner_bounds: &[u32],
@@ -181,7 +181,7 @@ fn definition_tally(grid: &Grid, points: &[[f32; 4]]) -> Tally {
 
 /// Every path keeps what the definition keeps, sorted into the same bands, for whole
 /// vectors and for every remainder the portable tail takes.
-fn check_path(path: Path) {
+fn check_path(path: Kernels) {
     for out_of_range in [OutOfRange::Channels, OutOfRange::Drop] {
         let grid = grid(out_of_range);
         let points = hard_cloud(&grid);
@@ -213,7 +213,7 @@ fn check_path(path: Path) {
                 assert_eq!(tally, definition_tally(&grid, &points[..len]), "{label}");
             }
         }
-        let (tally, kept) = run(Path::Portable, &grid, &points, &[]);
+        let (tally, kept) = run(Kernels::Portable, &grid, &points, &[]);
         assert!(
             kept.iter().map(Vec::len).sum::<usize>() > 1000
                 && tally.outside_grid > 1000
@@ -225,37 +225,20 @@ fn check_path(path: Path) {
 }
 
 #[test]
-fn the_portable_path_sorts_what_the_definition_keeps_into_bands() {
-    check_path(Path::Portable);
-}
-
-#[test]
-fn the_sse_path_keeps_what_the_scalar_definition_keeps() {
-    #[cfg(target_arch = "x86_64")]
-    {
-        assert!(
-            std::arch::is_x86_feature_detected!("sse4.1"),
-            "this test is meant to run where the SSE4.1 path exists"
-        );
-        check_path(Path::Sse41);
+fn every_path_here_keeps_what_the_scalar_definition_keeps_in_its_bands() {
+    for path in crate::kernels::paths_under_test("voxelizer classification") {
+        check_path(path);
     }
-}
-
-#[test]
-fn the_avx512_path_keeps_what_the_scalar_definition_keeps() {
-    let runs = cpu::has_avx512();
-    if !pixor_testkit::isa_runs_or_skip("voxelizer classification (AVX-512)", "avx512", runs) {
-        return;
-    }
-    #[cfg(target_arch = "x86_64")]
-    check_path(Path::Avx512);
 }
 
 #[test]
 fn a_frame_keeps_each_chunks_points_in_their_bands() {
     let grid = grid(OutOfRange::Channels);
     let points = hard_cloud(&grid);
-    let mut kept = KeptPoints::default();
+    let mut kept = KeptPoints {
+        isa: Kernels::available()[0],
+        ..KeptPoints::default()
+    };
     kept.place_bounds(&grid, &points, 3);
     let bounds = kept.bounds().to_vec();
     assert_eq!(bounds.len(), 4, "three bands");
@@ -309,15 +292,7 @@ fn a_full_chunk_in_the_last_band_stays_within_its_stretch() {
         })
         .collect();
     let sentinel = 0xDEAD_BEEF;
-    let mut paths = vec![Path::Portable];
-    #[cfg(target_arch = "x86_64")]
-    {
-        paths.push(Path::Sse41);
-        if cpu::has_avx512() {
-            paths.push(Path::Avx512);
-        }
-    }
-    for path in paths {
+    for path in crate::kernels::paths_under_test("voxelizer classification, a full stretch") {
         let len = 3 * CHUNK + 64;
         let (mut cells, mut slots, mut reflectances) = (
             vec![sentinel; len],
