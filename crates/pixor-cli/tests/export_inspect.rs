@@ -163,3 +163,28 @@ fn an_error_quoting_a_newline_from_the_file_stays_one_line() {
     ]);
     assert_one_line_failure(&o, &["anchor.toml", "c\\nter"]);
 }
+
+#[test]
+fn inspect_says_which_kernels_this_machine_runs_and_what_it_derives() {
+    let report = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["inspect", "--json"];
+        args.extend_from_slice(extra);
+        let o = pixor(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["runtime"].clone()
+    };
+    let available: Vec<String> = pixor_runtime::Kernels::available()
+        .iter()
+        .map(|k| k.name().to_string())
+        .collect();
+    let auto = report(&[]);
+    assert_eq!(auto["kernels"], available[0].as_str(), "{auto}");
+    assert_eq!(auto["available"], serde_json::json!(available));
+    // The default model: two stem layers, its units and the FPN's two upsamplings.
+    assert_eq!(auto["sparse_stem_layers"], 2, "{auto}");
+    assert!(auto["fused_convs"].as_u64().unwrap() > 10, "{auto}");
+    assert_eq!(auto["fused_deconvs"], 2, "{auto}");
+    let forced = report(&["--kernels", "portable"]);
+    assert_eq!(forced["kernels"], "portable");
+    assert_eq!(forced["fused_convs"], auto["fused_convs"]);
+}

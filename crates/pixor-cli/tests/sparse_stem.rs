@@ -1,8 +1,7 @@
 //! The derived graph (sparse first convolutions, convolution units and transposed
 //! convolutions on the runtime's kernels) against tract running the whole exported
 //! graph, frame after frame on one Detector: clouds touching every border, shrinking,
-//! empty; on every kernel path this host runs (without AVX-512 the 3×3 units stay on
-//! tract and the 1×1s go to sgemm).
+//! empty; on every kernel path this host runs.
 
 use std::ffi::OsStr;
 use std::path::Path;
@@ -94,8 +93,10 @@ fn check_sequence_on(model: &Path, threads: usize) {
             summary.fused_convs > 0,
             "the bottleneck blocks' 1×1 units, {kernels}"
         );
-        let deconvs = if kernels == Kernels::Avx512 { 2 } else { 0 };
-        assert_eq!(summary.fused_deconvs, deconvs, "{kernels}");
+        assert_eq!(
+            summary.fused_deconvs, 2,
+            "the FPN's two upsamplings, {kernels}"
+        );
         fused.push((kernels, summary.fused_convs));
         // Dense, then sparser, then nothing, then dense again: every frame must put back
         // exactly what the one before changed.
@@ -120,15 +121,8 @@ fn check_sequence_on(model: &Path, threads: usize) {
             }
         }
     }
-    // The AVX-512 path takes the 3×3 units too: more of them than any other path.
-    if let Some(&(_, avx512)) = fused.iter().find(|(k, _)| *k == Kernels::Avx512) {
-        assert!(
-            fused
-                .iter()
-                .all(|&(k, n)| k == Kernels::Avx512 || n < avx512),
-            "{fused:?}"
-        );
-    }
+    // Every path runs every unit on the runtime's kernels: the same units everywhere.
+    assert!(fused.iter().all(|&(_, n)| n == fused[0].1), "{fused:?}");
 }
 
 #[test]

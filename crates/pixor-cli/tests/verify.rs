@@ -5,6 +5,7 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use pixor_runtime::Kernels;
 use pixor_verify::{compare_detections, BoxSets, Decisions, ScoredBox};
 
 fn pixor<S: AsRef<OsStr>>(args: &[S], ort: Option<&Path>) -> Output {
@@ -89,22 +90,33 @@ fn passes_on_every_real_frame(profile: &str) {
     };
     let dir = tempfile::tempdir().unwrap();
     let model = export(&model_profile(profile), dir.path());
+    // Every kernel path this host runs, forced.
+    let paths = Kernels::PATHS.into_iter().filter(|&k| {
+        k == Kernels::Portable
+            || pixor_testkit::isa_runs_or_skip(
+                "pixor verify on the real frames",
+                k.name(),
+                k.runs_here(),
+            )
+    });
     // Full sweeps and camera-view crops share frame names: one run per folder.
-    for sub in ["velodyne", "velodyne_reduced"] {
+    for (kernels, sub) in paths.flat_map(|k| ["velodyne", "velodyne_reduced"].map(|sub| (k, sub))) {
         let (o, report) = verify(
             &model,
             &[pixor_testkit::kitti_dir().join(sub)],
             &python,
             &ort,
-            &[],
+            &["--kernels", kernels.name()],
         );
         assert!(
             o.status.success(),
-            "{profile} {sub}: {}\n{}",
+            "{profile} {sub} ({kernels}): {}\n{}",
             stderr(&o),
             String::from_utf8_lossy(&o.stdout)
         );
         assert_eq!(report["ok"], true);
+        let ours = report["ours"].as_str().unwrap();
+        assert!(ours.contains(&format!("{kernels} kernels")), "{ours}");
         let frames = report["frames"].as_array().unwrap();
         let expected = pixor_testkit::kitti_velodyne_files()
             .iter()
