@@ -6,6 +6,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --all-features --locked -- -D warnings
+# The runtime's aarch64 code (the NEON kernels) where the cross target is installed.
+if rustup target list --installed 2>/dev/null | grep -qx aarch64-unknown-linux-gnu; then
+    cargo clippy -p pixor-runtime --target aarch64-unknown-linux-gnu --all-targets --locked -- -D warnings
+fi
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features --locked
 # Every publishable crate packages with its files (the CLI's default model and numpy
 # reference included; the benchmarks and the test support are not published).

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The test command (README): sets up the Python verification environment if it is
 # missing, runs the gates (tools/check.sh), every Rust and Python test with the
-# references required and the examples, and ends with the list of checks this host
-# could not run (an instruction set it lacks).
+# references required and the examples, the aarch64 build under qemu
+# (tools/test_aarch64.sh), and ends with the list of checks this host could not run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import onnx, onnxruntime, numpy, shapely" 2>/dev/null; then
@@ -18,4 +18,15 @@ export PIXOR_SKIP_LOG
 trap 'rm -f "$PIXOR_SKIP_LOG"' EXIT
 cargo test --workspace --locked
 bash tools/run_examples.sh
+# The aarch64 run where the cross toolchain is installed; a skip elsewhere, a failure
+# where PIXOR_REQUIRE_AARCH64=1 (as .ci/run sets it).
+if rustup target list --installed 2>/dev/null | grep -qx aarch64-unknown-linux-gnu \
+    && command -v aarch64-linux-gnu-gcc >/dev/null && command -v qemu-aarch64 >/dev/null; then
+    bash tools/test_aarch64.sh
+elif [ "${PIXOR_REQUIRE_AARCH64:-}" = 1 ]; then
+    echo "pixor tests: PIXOR_REQUIRE_AARCH64=1 but the aarch64 cross toolchain or qemu-aarch64 is missing" >&2
+    exit 1
+else
+    printf 'aarch64 kernels and detect under qemu\tneon (aarch64 cross toolchain and qemu-user)\tnot installed\n' >> "$PIXOR_SKIP_LOG"
+fi
 bash tools/skipped.sh "$PIXOR_SKIP_LOG"
