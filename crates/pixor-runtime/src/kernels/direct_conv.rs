@@ -43,14 +43,14 @@ fn tile_channels(isa: Kernels, kind: ConvTile) -> usize {
     struct Channels(ConvTile);
     impl TileFn for Channels {
         type Output = usize;
-        fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
+        unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
             C
         }
     }
     impl WithSimd for Channels {
         type Output = usize;
         #[inline(always)]
-        fn with_simd<S: Simd>(self) -> usize {
+        unsafe fn with_simd<S: Simd>(self) -> usize {
             let kind = self.0;
             S::conv_tile(self, kind)
         }
@@ -201,18 +201,21 @@ impl DirectConv {
             "direct conv: output of {} floats for {g:?} over {input:?}",
             out.len()
         );
+        // One pointer for the output and an in-place residual: each further
+        // `as_mut_ptr` would invalidate the pointers taken before it.
+        let out_ptr = SharedOut(out.as_mut_ptr());
         let residual = match residual {
             Residual::None => None,
             Residual::Separate(r) => {
                 assert!(
-                    r.len() == out.len(),
+                    r.len() == out_plane * g.out_channels,
                     "direct conv: residual of {} floats, output {}",
                     r.len(),
-                    out.len()
+                    out_plane * g.out_channels
                 );
                 Some(SharedOut(r.as_ptr().cast_mut()))
             }
-            Residual::InOutput => Some(SharedOut(out.as_mut_ptr())),
+            Residual::InOutput => Some(SharedOut(out_ptr.0)),
         };
         // A 1×1 at stride 1 has no row structure: its pixels are one long row.
         let grids = if g.kernel == 1 && g.stride == 1 {
@@ -255,7 +258,6 @@ impl DirectConv {
             g.in_channels * g.kernel * g.stride
         };
         let chunk_pixels = (CHUNK_INPUT_BYTES / (input_rows * 4) / TILE).max(1) * TILE;
-        let out_ptr = SharedOut(out.as_mut_ptr());
         let work = |(rows, columns): (Range<usize>, Range<usize>)| {
             // The whole `SharedOut` (Sync), not its pointer field, is what the closure holds.
             let out_ptr = &out_ptr;

@@ -27,14 +27,14 @@ fn tile_channels(isa: Kernels) -> usize {
     struct Channels;
     impl TileFn for Channels {
         type Output = usize;
-        fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
+        unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
             C
         }
     }
     impl WithSimd for Channels {
         type Output = usize;
         #[inline(always)]
-        fn with_simd<S: Simd>(self) -> usize {
+        unsafe fn with_simd<S: Simd>(self) -> usize {
             S::deconv_tile(self)
         }
     }
@@ -199,7 +199,7 @@ impl WithSimd for Piece<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) {
+    unsafe fn with_simd<S: Simd>(self) {
         // The tile's shape as constants: the accumulators arrays of exactly its size.
         S::deconv_tile(self)
     }
@@ -209,7 +209,7 @@ impl TileFn for Piece<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn call<S: Simd, const C: usize, const V: usize>(self) {
+    unsafe fn call<S: Simd, const C: usize, const V: usize>(self) {
         self.rows::<S, C, V>()
     }
 }

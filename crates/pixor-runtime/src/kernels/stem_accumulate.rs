@@ -212,7 +212,7 @@ mod tests {
     impl WithSimd for Accumulate<'_> {
         type Output = Vec<f32>;
         #[inline(always)]
-        fn with_simd<S: Simd>(mut self) -> Vec<f32> {
+        unsafe fn with_simd<S: Simd>(mut self) -> Vec<f32> {
             // SAFETY: run by `dispatch` for `S`.
             unsafe { accumulate::<S>(self.block, self.input.iter().copied(), &mut self.acc) };
             self.acc
@@ -232,7 +232,7 @@ mod tests {
     impl WithSimd for Cells<'_> {
         type Output = Option<(usize, Vec<f32>)>;
         #[inline(always)]
-        fn with_simd<S: Simd>(self) -> Self::Output {
+        unsafe fn with_simd<S: Simd>(self) -> Self::Output {
             let cells = group_cells::<S>(self.out);
             if cells == 0 {
                 return None;
@@ -301,9 +301,13 @@ mod tests {
     #[test]
     fn every_path_and_width_agrees_with_the_sum() {
         for isa in crate::kernels::paths_under_test("stem multiply-accumulate") {
-            // Whole vectors on every path (8, 16, ..., 64), others scalar (24 on
-            // AVX-512, 12 on all but NEON), one too wide for vectors (136).
-            for out in [4, 8, 12, 16, 24, 32, 48, 64, 136] {
+            // One to eight whole vectors on every path (4 to 32 floats on NEON, 8 to 64
+            // on AVX2 and the portable path, 16 to 128 on AVX-512), widths that are no
+            // multiple of the vector (scalar there) and one too wide for vectors (136).
+            let widths = [
+                4, 8, 12, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96, 112, 128, 136,
+            ];
+            for out in widths {
                 let block = weights(38, out);
                 // Lengths that leave each of the four sets of sums last, and none.
                 for n in [0usize, 1, 4, 11, 38] {

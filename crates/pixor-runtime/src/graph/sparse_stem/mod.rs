@@ -398,7 +398,7 @@ impl WithSimd for GroupCells {
     type Output = usize;
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) -> usize {
+    unsafe fn with_simd<S: Simd>(self) -> usize {
         group_cells::<S>(self.0)
     }
 }
@@ -417,7 +417,7 @@ impl WithSimd for CellGroup<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) {
+    unsafe fn with_simd<S: Simd>(self) {
         let CellGroup {
             inputs,
             cells,
@@ -457,7 +457,11 @@ impl WithSimd for CellGroup<'_> {
             let taken = unsafe {
                 accumulate_cells::<S>(layer.tap(tap), &neighbours[..cells.len()], w, acc)
             };
-            debug_assert!(taken, "a group of the size the path takes");
+            assert!(
+                taken,
+                "sparse stem: a group of {} cells of width {w} refused",
+                cells.len()
+            );
         }
         relu_in_place(acc);
     }
@@ -490,7 +494,7 @@ impl WithSimd for Cell<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) {
+    unsafe fn with_simd<S: Simd>(self) {
         let Cell { inputs, cell, acc } = self;
         let layer = inputs.layer;
         acc.copy_from_slice(&layer.bias);

@@ -199,7 +199,7 @@ fn one_by_one_matches_the_definition_with_residual_and_threads() {
 }
 
 #[test]
-fn one_by_one_input_channels_not_a_multiple_of_the_unroll_are_all_summed() {
+fn one_by_one_sums_every_input_channel_whatever_their_count() {
     for in_channels in [1, 3, 7, 9, 13] {
         check(
             Case {
@@ -219,9 +219,10 @@ fn one_by_one_input_channels_not_a_multiple_of_the_unroll_are_all_summed() {
 
 #[test]
 fn stride_two_over_several_chunks() {
-    // 400 channels make a chunk one tile (48 pixels): 102 output columns are three
-    // chunks, the last of 6. A 1×1 reads the even pixels of each chunk out once; a 3×3
-    // reads its input in place, the padding column left of the first chunk.
+    // 400 channels make a chunk the least the kernel takes (192 pixels): 402 output
+    // columns are three chunks, the last of 18, and 384 exactly two. A 1×1 reads the
+    // even pixels of each chunk out once; a 3×3 reads its input in place, the padding
+    // column left of the first chunk.
     for kernel in [1, 3] {
         check(
             Case {
@@ -230,7 +231,7 @@ fn stride_two_over_several_chunks() {
                 kernel,
                 stride: 2,
                 rows: 5,
-                columns: 203,
+                columns: 803,
             },
             true,
             false,
@@ -243,7 +244,7 @@ fn stride_two_over_several_chunks() {
                 kernel,
                 stride: 2,
                 rows: 4,
-                columns: 96,
+                columns: 768,
             },
             false,
             true,
@@ -286,19 +287,21 @@ fn three_by_three_with_residual_without_relu_on_several_threads() {
 fn stride_two_matches_the_definition_for_both_kernels_and_odd_sizes() {
     for (rows, columns) in [(1, 1), (2, 2), (5, 33), (4, 96), (7, 97), (3, 175)] {
         for kernel in [1, 3] {
-            check(
-                Case {
-                    in_channels: 5,
-                    out_channels: 8,
-                    kernel,
-                    stride: 2,
-                    rows,
-                    columns,
-                },
-                false,
-                true,
-                2,
-            );
+            for in_channels in [1, 5] {
+                check(
+                    Case {
+                        in_channels,
+                        out_channels: 8,
+                        kernel,
+                        stride: 2,
+                        rows,
+                        columns,
+                    },
+                    false,
+                    true,
+                    2,
+                );
+            }
         }
     }
     check(
@@ -317,21 +320,23 @@ fn stride_two_matches_the_definition_for_both_kernels_and_odd_sizes() {
 }
 
 #[test]
-fn output_channels_not_a_multiple_of_eight_are_computed_and_nothing_else_is_written() {
-    for out_channels in [1, 6, 7, 9, 13] {
-        check(
-            Case {
-                in_channels: 6,
-                out_channels,
-                kernel: 3,
-                stride: 1,
-                rows: 6,
-                columns: 50,
-            },
-            false,
-            false,
-            2,
-        );
+fn output_channels_not_a_multiple_of_the_tile_are_computed_and_nothing_else_is_written() {
+    for (kernel, stride) in [(3, 1), (3, 2), (1, 1), (1, 2)] {
+        for out_channels in [1, 6, 7, 9, 13] {
+            check(
+                Case {
+                    in_channels: 6,
+                    out_channels,
+                    kernel,
+                    stride,
+                    rows: 6,
+                    columns: 50,
+                },
+                false,
+                false,
+                2,
+            );
+        }
     }
 }
 

@@ -27,7 +27,7 @@ impl WithSimd for Piece<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) {
+    unsafe fn with_simd<S: Simd>(self) {
         // The tile's shape as constants: the accumulators an array of exactly its size,
         // which the compiler keeps in registers.
         let g = self.conv.geometry;
@@ -39,7 +39,7 @@ impl TileFn for Piece<'_> {
     type Output = ();
 
     #[inline(always)]
-    fn call<S: Simd, const C: usize, const V: usize>(self) {
+    unsafe fn call<S: Simd, const C: usize, const V: usize>(self) {
         self.compute::<S, C, V>()
     }
 }
@@ -151,7 +151,7 @@ impl<
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) {
+    unsafe fn with_simd<S: Simd>(self) {
         // SAFETY: `Simd::apart` runs this for `S`, within the piece's run (see `compute`).
         unsafe { self.0.compute::<S, K, ST, C, V, W, EDGE>() }
     }

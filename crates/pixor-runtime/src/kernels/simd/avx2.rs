@@ -69,13 +69,13 @@ unsafe impl Simd for Avx2 {
     const LANES: usize = 8;
 
     #[inline(always)]
-    fn conv_tile<F: TileFn>(tile: F, _kind: ConvTile) -> F::Output {
-        // 12 accumulators, two vectors loaded and one broadcast: the 16 registers less
-        // the shuffle's index.
+    unsafe fn conv_tile<F: TileFn>(tile: F, _kind: ConvTile) -> F::Output {
+        // 12 accumulators, two vectors loaded and one broadcast, for every kind: 4 × 3
+        // spilled, 8 × 1 and 4 × 2 ran slower.
         tile.call::<Self, 6, 2>()
     }
     #[inline(always)]
-    fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
+    unsafe fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
         tile.call::<Self, 2, 2>()
     }
 

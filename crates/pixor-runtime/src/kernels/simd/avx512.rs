@@ -46,14 +46,14 @@ unsafe impl Simd for Avx512 {
     const LANES: usize = 16;
 
     #[inline(always)]
-    fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output {
+    unsafe fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output {
         match kind {
             ConvTile::Pointwise | ConvTile::SpatialStrided => tile.call::<Self, 8, 3>(),
             ConvTile::Spatial => tile.call::<Self, 6, 4>(),
         }
     }
     #[inline(always)]
-    fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
+    unsafe fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
         tile.call::<Self, 4, 3>()
     }
 

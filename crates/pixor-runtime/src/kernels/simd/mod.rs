@@ -14,11 +14,14 @@
 //! (the transposed convolution's output), and for the voxelizer's classification the
 //! float and integer lane arithmetic, compares and left-packing of the kept lanes.
 //!
-//! Why a trait of our own rather than `pulp` or `macerator`: the kernels' borders need
-//! partial loads that never touch the addresses past a row (`pulp`'s NEON masked loads
-//! go lane by lane, `macerator` has none), stride 2 needs an even-lane shuffle, the
-//! voxelizer needs left-packing (`vpcompressd`, or a table on AVX2 and NEON) and none of
-//! them has prefetches; each of those is one or two intrinsics per instruction set here.
+//! Why a trait of our own rather than `pulp` or `macerator`: `pulp`'s `Simd` has the
+//! loads, masked tails and (de)interleaving the convolutions need, but neither the
+//! left-packing of kept lanes the voxelizer needs (`vpcompressd`, a table on AVX2 and
+//! NEON) nor prefetches, its AVX-512 tier is behind an opt-in feature and its method
+//! names still change between releases; `macerator` has no masked loads. The kernels use
+//! about thirty operations, most of them one or two intrinsics per instruction set (NEON
+//! has no masked loads: a partial load there goes lane by lane, as in `pulp`, and only
+//! at a row's ends).
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -92,13 +95,20 @@ pub(crate) unsafe trait Simd: Copy + Send + Sync + 'static {
 
     /// Runs `tile` with the direct convolution's register tile for `kind`, `C` output
     /// channels × `V` vectors of one output row: as many accumulators as the register
-    /// file holds beside a vector per load and one broadcast, shaped by measurement (the
-    /// 1×1s are bound by memory, the 3×3s by the multiply-adds, the strided 3×3s by their
-    /// two loads and a shuffle a vector). Only the token's own shapes are instantiated.
-    fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output;
+    /// file holds beside a vector per load and one broadcast, shaped by measurement on
+    /// x86 (the 1×1s are bound by memory, the 3×3s by the multiply-adds, the strided
+    /// 3×3s by their two loads and a shuffle a vector). Only the token's own shapes are
+    /// instantiated.
+    ///
+    /// # Safety
+    /// The CPU has this instruction set.
+    unsafe fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output;
     /// As [`Simd::conv_tile`], the transposed convolution's tile: `C` output channels ×
     /// `V` vectors of input columns, each with an even and an odd accumulator.
-    fn deconv_tile<F: TileFn>(tile: F) -> F::Output;
+    ///
+    /// # Safety
+    /// As [`Simd::conv_tile`].
+    unsafe fn deconv_tile<F: TileFn>(tile: F) -> F::Output;
 
     unsafe fn zero() -> Self::F;
     unsafe fn splat(x: f32) -> Self::F;
@@ -116,6 +126,8 @@ pub(crate) unsafe trait Simd: Copy + Send + Sync + 'static {
     unsafe fn add(a: Self::F, b: Self::F) -> Self::F;
     unsafe fn sub(a: Self::F, b: Self::F) -> Self::F;
     unsafe fn div(a: Self::F, b: Self::F) -> Self::F;
+    /// The larger of each lane; where a lane holds NaN or zeros of both signs the result
+    /// is the instruction set's (the kernels take `max(x, 0)` of finite sums only).
     unsafe fn max(a: Self::F, b: Self::F) -> Self::F;
     /// Rounded towards −∞.
     unsafe fn floor(a: Self::F) -> Self::F;
@@ -185,7 +197,9 @@ impl ConvTile {
 /// compiler keeps in registers.
 pub(crate) trait TileFn {
     type Output;
-    fn call<S: Simd, const C: usize, const V: usize>(self) -> Self::Output;
+    /// # Safety
+    /// The CPU has `S`'s instruction set (the caller runs inside [`dispatch`]).
+    unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> Self::Output;
 }
 
 /// A kernel's body, run for one instruction set by [`dispatch`]. Implementations mark
@@ -193,7 +207,10 @@ pub(crate) trait TileFn {
 /// that instruction set.
 pub(crate) trait WithSimd {
     type Output;
-    fn with_simd<S: Simd>(self) -> Self::Output;
+    /// # Safety
+    /// The CPU has `S`'s instruction set: only [`dispatch`] (which checks it) and
+    /// kernels it runs call this.
+    unsafe fn with_simd<S: Simd>(self) -> Self::Output;
 }
 
 /// Runs `kernel` on the kernel path `isa` (a resolved [`Kernels`], not `Auto`).
@@ -227,7 +244,8 @@ pub(crate) fn dispatch<K: WithSimd>(isa: Kernels, kernel: K) -> K::Output {
             // SAFETY: the CPU has NEON (asserted).
             unsafe { neon::run(kernel) }
         }
-        Kernels::Portable => kernel.with_simd::<Portable>(),
+        // SAFETY: plain Rust, on any CPU.
+        Kernels::Portable => unsafe { kernel.with_simd::<Portable>() },
         other => unreachable!("the {other} kernels are not built for this architecture"),
     }
 }

@@ -63,7 +63,7 @@ unsafe impl Simd for Neon {
     const LANES: usize = 4;
 
     #[inline(always)]
-    fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output {
+    unsafe fn conv_tile<F: TileFn>(tile: F, kind: ConvTile) -> F::Output {
         // AVX-512's shapes: the same 32 registers (not measured on ARM hardware).
         match kind {
             ConvTile::Pointwise | ConvTile::SpatialStrided => tile.call::<Self, 8, 3>(),
@@ -71,7 +71,7 @@ unsafe impl Simd for Neon {
         }
     }
     #[inline(always)]
-    fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
+    unsafe fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
         tile.call::<Self, 4, 3>()
     }
 

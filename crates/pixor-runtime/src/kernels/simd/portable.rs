@@ -32,11 +32,11 @@ unsafe impl Simd for Portable {
     const LANES: usize = L;
 
     #[inline(always)]
-    fn conv_tile<F: TileFn>(tile: F, _kind: ConvTile) -> F::Output {
+    unsafe fn conv_tile<F: TileFn>(tile: F, _kind: ConvTile) -> F::Output {
         tile.call::<Self, 4, 2>()
     }
     #[inline(always)]
-    fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
+    unsafe fn deconv_tile<F: TileFn>(tile: F) -> F::Output {
         tile.call::<Self, 2, 2>()
     }
 
@@ -202,5 +202,6 @@ unsafe impl Simd for Portable {
 /// As `dispatch`'s direct call, never inlined: see [`Simd::apart`].
 #[inline(never)]
 fn run_apart<K: WithSimd>(kernel: K) -> K::Output {
-    kernel.with_simd::<Portable>()
+    // SAFETY: plain Rust, on any CPU.
+    unsafe { kernel.with_simd::<Portable>() }
 }

@@ -26,13 +26,24 @@ const INPUT: [f32; 64] = {
     v
 };
 
+/// NaN in every third lane, for the compares (false where either side is NaN).
+const WITH_NAN: [f32; 64] = {
+    let mut v = INPUT;
+    let mut i = 0;
+    while i < 64 {
+        v[i] = f32::NAN;
+        i += 3;
+    }
+    v
+};
+
 struct Battery;
 
 impl WithSimd for Battery {
     type Output = Results;
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) -> Results {
+    unsafe fn with_simd<S: Simd>(self) -> Results {
         // SAFETY: `dispatch` runs this where the CPU has S; every pointer below stays in
         // `INPUT` or in the local buffers, which hold 64 values.
         unsafe {
@@ -88,6 +99,9 @@ impl WithSimd for Battery {
             let bi = S::to_i(b);
             // In i32's range on every lane, whatever the width.
             let ci = S::to_i(c);
+            // `a`'s lanes in i32's range (mixed signs), 7 elsewhere.
+            let in_range = S::and(S::ge(a, S::splat(-2.0e9)), S::lt(a, S::splat(2.0e9)));
+            let di = S::select_i(in_range, S::splat_i(7), ai);
             let mut ints = vec![
                 i(ai),
                 i(S::mul_add_i(ai, bi, S::splat_i(7))),
@@ -102,7 +116,18 @@ impl WithSimd for Battery {
                 S::bits(S::or(S::lt(a, S::zero()), S::ge(b, S::splat(10.0)))),
                 S::ge_u32(ci, 3),
                 S::ge_u32(ci, 0x8000_0000),
+                // Negative lanes are large unsigned.
+                S::ge_u32(di, 3),
+                S::ge_u32(di, 0x8000_0000),
+                S::ge_u32(di, 0xffff_fff0),
             ];
+            let nan = S::load(WITH_NAN.as_ptr());
+            masks.extend([
+                S::bits(S::eq(nan, nan)),
+                S::bits(S::ge(nan, S::zero())),
+                S::bits(S::lt(nan, S::zero())),
+                S::bits(S::ge(a, nan)),
+            ]);
             for keep in 0..(1u32 << n).min(1 << 10) {
                 // Masks over every lane pattern of the first ten lanes, the rest set.
                 let keep = if n > 10 {
@@ -117,7 +142,6 @@ impl WithSimd for Battery {
                 let mut out = [f32::NAN; 64];
                 S::compress_store_f(out.as_mut_ptr(), keep, a);
                 floats.push(out[..kept].iter().map(|x| x.to_bits()).collect());
-                masks.push(kept as u32);
             }
             Results {
                 lanes: n,
@@ -173,6 +197,9 @@ fn definition(n: usize) -> Results {
     let ai: Vec<i32> = a.iter().map(|&v| v as i32).collect();
     let bi: Vec<i32> = b.iter().map(|&v| v as i32).collect();
     let ci: Vec<i32> = c.iter().map(|&v| v as i32).collect();
+    let di: Vec<i32> = (0..n)
+        .map(|l| if a[l].abs() < 2.0e9 { ai[l] } else { 7 })
+        .collect();
     let mut ints = vec![
         (0..n).map(|l| to_i(a[l])).collect::<Vec<u32>>(),
         (0..n)
@@ -194,7 +221,17 @@ fn definition(n: usize) -> Results {
         mask(&|l| a[l] < 0.0 || b[l] >= 10.0),
         mask(&|l| ci[l] as u32 >= 3),
         mask(&|l| ci[l] as u32 >= 0x8000_0000),
+        mask(&|l| di[l] as u32 >= 3),
+        mask(&|l| di[l] as u32 >= 0x8000_0000),
+        mask(&|l| di[l] as u32 >= 0xffff_fff0),
     ];
+    let nan = &WITH_NAN[..n];
+    masks.extend([
+        mask(&|l| !nan[l].is_nan()),
+        mask(&|l| nan[l] >= 0.0),
+        mask(&|l| nan[l] < 0.0),
+        mask(&|l| a[l] >= nan[l]),
+    ]);
     for keep in 0..(1u32 << n).min(1 << 10) {
         let keep = if n > 10 {
             keep | (((1u32 << n) - 1) & !0x3ff)
@@ -204,7 +241,6 @@ fn definition(n: usize) -> Results {
         let lanes: Vec<usize> = (0..n).filter(|l| keep >> l & 1 == 1).collect();
         ints.push(lanes.iter().map(|&l| ci[l] as u32).collect());
         floats.push(lanes.iter().map(|&l| a[l].to_bits()).collect());
-        masks.push(lanes.len() as u32);
     }
     Results {
         lanes: n,

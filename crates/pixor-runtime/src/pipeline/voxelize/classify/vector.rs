@@ -16,7 +16,7 @@ impl WithSimd for Classify<'_> {
     type Output = Tally;
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self) -> Tally {
+    unsafe fn with_simd<S: Simd>(self) -> Tally {
         // SAFETY: `dispatch` runs this for `S`; `out` is as `classify_chunk` checks it.
         unsafe { classify::<S>(self.grid, self.points, self.out) }
     }
