@@ -39,6 +39,14 @@ def iou(a, b):
 
 
 def compare_frame(frame, ours, ref):
+    missing = [
+        f"{folder / (frame + suffix)}"
+        for folder in (ours, ref)
+        for suffix in (".bev.npy", ".cls.npy", ".reg.npy", ".json")
+        if not (folder / (frame + suffix)).is_file()
+    ]
+    if missing:
+        return [f"missing {', '.join(missing)}"], {}, 0
     problems = []
     a = np.load(ours / f"{frame}.bev.npy")
     b = np.load(ref / f"{frame}.bev.npy")
@@ -51,7 +59,10 @@ def compare_frame(frame, ours, ref):
         if a.shape != b.shape:
             problems.append(f"{name} shapes {a.shape} and {b.shape}")
             continue
-        diff = float(np.max(np.abs(a - b))) if a.size else 0.0
+        if not a.size:
+            problems.append(f"{name} is empty")
+            continue
+        diff = float(np.max(np.abs(a - b)))
         worst[name] = diff
         if diff > MAP_ATOL + MAP_RTOL * float(np.max(np.abs(b))):
             problems.append(f"{name} differs by {diff:.3e}")
