@@ -9,9 +9,14 @@ printed, with the largest difference between the two runtimes' outputs.
     pixor detect --dump /tmp/dump ../shared/data/kitti/velodyne/000000.bin
     .venv/bin/pip install openvino
     .venv/bin/python tools/bench_openvino.py /tmp/paper.onnx /tmp/dump/000000.bev.npy
+
+`--max-isa avx2` caps OpenVINO's kernels (oneDNN's ONEDNN_MAX_CPU_ISA, set before the
+import) so that an AVX-512 host gives an AVX2 anchor for `pixor-bench network --kernels
+avx2`; onnxruntime has no such cap and runs what the CPU has.
 """
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -26,6 +31,8 @@ def parse_args():
     parser.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
     parser.add_argument("--runs", type=int, default=7, help="timed runs per runtime and thread count")
     parser.add_argument("--warmup", type=int, default=1, help="untimed runs first")
+    parser.add_argument("--max-isa", choices=["avx2", "avx512_core"],
+                        help="the widest instruction set OpenVINO may use (default: what the CPU has)")
     return parser.parse_args()
 
 
@@ -69,6 +76,8 @@ def openvino_session(model, threads):
 
 def main():
     args = parse_args()
+    if args.max_isa:
+        os.environ["ONEDNN_MAX_CPU_ISA"] = args.max_isa.upper()
     try:
         import openvino  # noqa: F401
     except ImportError:
@@ -77,7 +86,8 @@ def main():
     if x.dtype != np.float32 or x.ndim != 4:
         sys.exit(f"{args.bev}: expected a float32 array of 4 dimensions, got {x.dtype} {x.shape}")
     x = np.ascontiguousarray(x)
-    print(f"openvino against onnxruntime: {args.model}, input {args.bev} {tuple(x.shape)}, "
+    cap = f"openvino capped at {args.max_isa}" if args.max_isa else "openvino"
+    print(f"{cap} against onnxruntime: {args.model}, input {args.bev} {tuple(x.shape)}, "
           f"{args.runs} timed runs after {args.warmup}, alternating")
     print(f"{'threads':>7}  {'openvino ms':>22}  {'onnxruntime ms':>22}  {'ov/ort':>7}  max |Δ| outputs")
     for threads in [int(t) for t in args.threads.split(",")]:
