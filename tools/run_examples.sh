@@ -12,3 +12,27 @@ trap 'rm -rf "$out"' EXIT
 target/debug/pixor inspect --summary-only "$out/ph.onnx" > /dev/null
 ort_lib=$(ls .venv/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* | head -n 1)
 "$examples/cross_runtime" models/pixor-sim.onnx tests/data/sample.bin "$ort_lib"
+
+# The C example through the C API, linked against the shared and the static library, on
+# the committed sweep and two real frames: its boxes must be `pixor detect`'s, bit for
+# bit; a truncated sweep is reported and the batch goes on.
+cargo build --workspace --lib --bins --locked --quiet
+kitti="${PIXOR_KITTI_DIR:-../shared/data/kitti}"
+frames=(tests/data/sample.bin "$kitti/velodyne/000008.bin" "$kitti/velodyne/001545.bin")
+cflags=(-std=c11 -Wall -Wextra -Werror -I crates/pixor-capi/include)
+cc "${cflags[@]}" examples/c/detect.c -L target/debug -lpixor_capi -o "$out/detect_c"
+cc "${cflags[@]}" examples/c/detect.c target/debug/libpixor_capi.a -lpthread -ldl -lm -Wl,-z,noexecstack -o "$out/detect_c_static"
+target/debug/pixor detect --threads 2 --out "$out/cli" "${frames[@]}" > /dev/null
+LD_LIBRARY_PATH=target/debug "$out/detect_c" models/pixor-sim.onnx 2 "${frames[@]}" > "$out/c.txt"
+.venv/bin/python tools/compare_c_example.py "$out/c.txt" "$out/cli"
+"$out/detect_c_static" models/pixor-sim.onnx 1 "${frames[@]}" > "$out/c_static.txt"
+.venv/bin/python tools/compare_c_example.py "$out/c_static.txt" "$out/cli"
+head -c 100 tests/data/sample.bin > "$out/truncated.bin"
+if LD_LIBRARY_PATH=target/debug "$out/detect_c" models/pixor-sim.onnx 1 "$out/truncated.bin" \
+    tests/data/sample.bin > "$out/c_bad.txt" 2> "$out/c_bad.err"; then
+    echo "run_examples: the C example exited 0 on a truncated sweep" >&2
+    exit 1
+fi
+grep -q "truncated.bin: 100 bytes is not a whole number" "$out/c_bad.err"
+grep -q "^tests/data/sample.bin " "$out/c_bad.txt"
+echo "C example: boxes equal to pixor detect's (shared and static library); a bad sweep reported, the batch went on"
