@@ -8,6 +8,7 @@
 //!   the image 2 box, truncation and alpha that KITTI's evaluation reads.
 //! - [`CarPrior`] supplies the height and ground level that a BEV detection lacks.
 //! - [`read_image_sizes`]: image 2 sizes, for clipping projected boxes.
+//! - [`car_result_lines`]: result files from bird's-eye-view detections ([`BevCar`]).
 //!
 //! Geometry is f64 throughout; only the stored point values are f32, as in the files.
 
@@ -19,6 +20,7 @@ mod error;
 mod image_sizes;
 mod label;
 mod projection;
+mod results;
 mod velodyne;
 
 pub use boxes::{normalize_angle, CarPrior, LidarBox, OCCLUDED_UNKNOWN};
@@ -27,4 +29,5 @@ pub use error::KittiError;
 pub use image_sizes::{parse_image_sizes, read_image_sizes, DEFAULT_IMAGE_SIZE};
 pub use label::{read_labels, Label, LABEL_FIELDS};
 pub use projection::ImageBox;
+pub use results::{car_result_lines, BevCar};
 pub use velodyne::{parse_velodyne, read_velodyne, Point, POINT_RECORD_BYTES};

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use super::runtime_args::{BackendName, KernelArgs, OrtArgs};
 use anyhow::{bail, Context};
-use pixor_kitti::{Calib, CarPrior, LidarBox};
+use pixor_kitti::{BevCar, Calib, CarPrior};
 use pixor_runtime::{Detection, Detector, DetectorOptions, FrameResult, GraphMode, NetworkOutput};
 
 mod inputs;
@@ -91,15 +91,15 @@ pub fn to_json(detections: &[Detection]) -> String {
 }
 
 fn to_kitti(detections: &[Detection], calib: &Calib, image_size: (u32, u32)) -> String {
-    let prior = CarPrior::default();
-    detections
-        .iter()
-        .filter_map(|d| {
-            let b = LidarBox::from_bev(d.x, d.y, d.yaw, d.w, d.l, &prior);
-            calib.lidar_to_label(&b, "Car", Some(d.score as f64), image_size)
-        })
-        .map(|l| l.to_line() + "\n")
-        .collect()
+    let cars = detections.iter().map(|d| BevCar {
+        x: d.x,
+        y: d.y,
+        yaw: d.yaw,
+        w: d.w,
+        l: d.l,
+        score: d.score as f64,
+    });
+    pixor_kitti::car_result_lines(cars, calib, &CarPrior::default(), image_size)
 }
 
 struct Batch<'a> {
