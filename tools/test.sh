@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The test command (README): sets up the Python verification environment if it is
 # missing, runs the gates (tools/check.sh), every Rust and Python test with the
-# references required and the examples, the aarch64 build under qemu
-# (tools/test_aarch64.sh), and ends with the list of checks this host could not run.
+# references required, the Python package's tests (tools/test_python.sh), the examples
+# (the C one among them), the aarch64 build under qemu (tools/test_aarch64.sh), and ends
+# with the list of checks this host could not run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import onnx, onnxruntime, numpy, shapely" 2>/dev/null; then
@@ -17,6 +18,8 @@ PIXOR_SKIP_LOG="$(mktemp)"
 export PIXOR_SKIP_LOG
 trap 'rm -f "$PIXOR_SKIP_LOG"' EXIT
 cargo test --workspace --locked
+# The Python package, installed with the README's command, and its pytest suite.
+bash tools/test_python.sh
 bash tools/run_examples.sh
 # The aarch64 run where the cross toolchain is installed; a skip elsewhere, a failure
 # where PIXOR_REQUIRE_AARCH64=1 (as .ci/run sets it).
