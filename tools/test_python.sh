@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The Python package's tests: installs `pixor` into .venv with the README's command,
-# `pip install ./crates/pixor-py` (maturin, the workspace's dev profile and target
+# `pip install ./crates/pixor-py` (maturin, here with the workspace's dev profile and target
 # directory), and runs its pytest suite (crates/pixor-py/tests) against the `pixor` binary
 # the cargo tests built (PIXOR_BIN, default target/debug/pixor). Arguments go to pytest.
 #
@@ -15,6 +15,16 @@ fi
 if ! .venv/bin/python -c "import numpy, pytest" 2>/dev/null; then
     .venv/bin/pip install --quiet --disable-pip-version-check -r tools/requirements.txt
 fi
+# pixor.ray's tests need Ray (a large install, so only here); PIXOR_REQUIRE_RAY=1 makes
+# its absence a failure where installing it failed.
+if ! .venv/bin/python -c "import ray.data" 2>/dev/null; then
+    .venv/bin/pip install --quiet --disable-pip-version-check -r tools/requirements-ray.txt \
+        || echo "pixor python: ray could not be installed; the Ray job's tests will skip" >&2
+fi
+# The workspace's dev profile (its dependencies optimized, as the cargo tests need), so
+# that the wheel's build reuses what `cargo test --workspace` compiled instead of
+# compiling tract again for the release profile a plain `pip install` uses.
+export MATURIN_PEP517_ARGS="${MATURIN_PEP517_ARGS:---profile dev}"
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 # -v: pip shows cargo's lines only then; they are kept for the check below.

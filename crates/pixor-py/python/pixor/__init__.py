@@ -22,6 +22,8 @@ The same Rust runtime as the ``pixor`` command, so the same boxes, bit for bit::
 - ``format_detections(boxes, "json" | "kitti", calib=..., image_size=...)``: the text of
   ``pixor detect``'s output file; ``parse_velodyne(data, name)`` for sweeps held as
   bytes, ``read_image_sizes(csv)``.
+- ``pixor.ray`` (extra ``pixor[ray]``): detection over a dataset on a Ray cluster,
+  ``python -m pixor.ray INPUT --out DIR``.
 
 Errors carry the line the ``pixor`` binary prints: ``OSError`` for a file that
 cannot be read or written, ``PixorError`` (``ModelError``, ``FrameError``,
