@@ -117,3 +117,17 @@ def test_pools_add_up_to_the_cluster():
     assert plan_pool(1) == (1, 1)
     with pytest.raises(ValueError, match="actors is 0"):
         plan_pool(4, actors=0)
+
+
+def test_a_uri_is_read_by_rays_readers_with_the_same_outputs(cluster, frames, tmp_path):
+    import pixor.ray
+
+    inputs, expected = frames
+    out = tmp_path / "out"
+    report = pixor.ray.run(f"file://{inputs}", out, actors=2, threads_per_actor=1, progress=False)
+    # Through Ray's reader the bytes arrive in the actor: the same outputs, the same failure.
+    assert (report.written, list(report.failed)) == (FRAMES, ["broken"])
+    assert "broken.bin" in report.failed["broken"]["reason"]
+    assert_same_outputs(out, expected)
+    again = pixor.ray.run(f"file://{inputs}", out, actors=2, threads_per_actor=1, progress=False)
+    assert (again.written, again.skipped) == (0, FRAMES)

@@ -199,7 +199,9 @@ def run(
     source = str(input)
     extension = _EXTENSIONS[format]
     if "://" in source:
-        dataset = ray.data.read_binary_files(source, include_paths=True, file_extensions=["bin"])
+        # No CPU for the read tasks: the actors hold every CPU the pool was sized to, and
+        # reads that waited for one would never run.
+        dataset = ray.data.read_binary_files(source, include_paths=True, file_extensions=["bin"], num_cpus=0)
     else:
         frames = _local_frames(Path(source))
         if not frames:
@@ -222,7 +224,7 @@ def run(
             die_on=_die_on,
         ),
         batch_size=1,
-        concurrency=actors,
+        compute=ray.data.ActorPoolStrategy(size=actors),
         num_cpus=threads,
         batch_format="numpy",
         # Ray Data restarts a dead actor and retries its tasks by default (max_restarts
