@@ -41,33 +41,9 @@ impl Failure {
         }
     }
 
-    /// An error and its causes as one line, as the `pixor` command prints them: each
-    /// cause whose text the line does not hold yet, joined by `: `, control characters
-    /// escaped.
+    /// An error and its causes as one line, as the `pixor` command prints them.
     pub(crate) fn from_error(status: PixorStatus, error: &dyn std::error::Error) -> Self {
-        let mut line = String::new();
-        let mut cause = Some(error);
-        while let Some(error) = cause {
-            let text = error.to_string();
-            if !line.contains(&text) {
-                if !line.is_empty() {
-                    line.push_str(": ");
-                }
-                line.push_str(&text);
-            }
-            cause = error.source();
-        }
-        let escaped = line
-            .chars()
-            .map(|c| {
-                if c.is_control() {
-                    c.escape_debug().to_string()
-                } else {
-                    c.to_string()
-                }
-            })
-            .collect::<String>();
-        Failure::new(status, escaped)
+        Failure::new(status, pixor_runtime::one_line(error))
     }
 }
 

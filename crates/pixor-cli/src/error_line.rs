@@ -2,33 +2,10 @@
 //! and any control character from a file's contents escaped.
 
 /// The error and its causes joined by `: `, leaving out a cause whose text the line already
-/// holds (some errors print their source in their own message too). Strings quoted from a
-/// file (a tensor name, a TOML value, an ONNX node name) may hold newlines: they are written
-/// as `\n`, so a message is always one line.
+/// holds (some errors print their source in their own message too), control characters
+/// escaped: [`pixor_runtime::one_line`] over anyhow's chain of contexts.
 pub fn one_line(error: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in error.chain() {
-        let text = cause.to_string();
-        if !line.contains(&text) {
-            if !line.is_empty() {
-                line.push_str(": ");
-            }
-            line.push_str(&text);
-        }
-    }
-    escape_controls(&line)
-}
-
-fn escape_controls(text: &str) -> String {
-    text.chars()
-        .map(|c| {
-            if c.is_control() {
-                c.escape_debug().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
+    pixor_runtime::one_line(error.as_ref())
 }
 
 #[cfg(test)]

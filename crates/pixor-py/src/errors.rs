@@ -1,16 +1,14 @@
 //! Failures as Python exceptions, each carrying the one line the `pixor` binary prints for
-//! it (crates/pixor-cli/src/error_line.rs): the causes joined once, control characters
-//! escaped.
+//! it (`pixor_runtime::one_line`): the causes joined once, control characters escaped.
 //!
 //! A file that cannot be read or written is an `OSError` (its subclass by the reason,
 //! where the library kept it), as Python's own `open` raises; what the toolchain refuses
 //! in a file's contents or a frame is a `PixorError` subclass; an argument of the wrong
 //! value is a `ValueError`.
 
-use std::error::Error;
 use std::io::ErrorKind;
 
-use pixor_runtime::RuntimeError;
+use pixor_runtime::{one_line, RuntimeError};
 use pyo3::exceptions::{
     PyException, PyFileNotFoundError, PyIsADirectoryError, PyNotADirectoryError, PyOSError,
     PyPermissionError, PyValueError,
@@ -44,32 +42,6 @@ pyo3::create_exception!(
     PixorError,
     "A profile, weights file or network that `pixor.export` refuses."
 );
-
-/// `error` and its causes joined by `: `, leaving out a cause whose text the line already
-/// holds, control characters escaped: the binary's `one_line`, over `std::error::Error`.
-pub fn one_line(error: &dyn Error) -> String {
-    let mut line = String::new();
-    let mut cause = Some(error);
-    while let Some(e) = cause {
-        let text = e.to_string();
-        if !line.contains(&text) {
-            if !line.is_empty() {
-                line.push_str(": ");
-            }
-            line.push_str(&text);
-        }
-        cause = e.source();
-    }
-    line.chars()
-        .map(|c| {
-            if c.is_control() {
-                c.escape_debug().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
-}
 
 /// The `OSError` subclass Python raises for an I/O error of this kind.
 fn os_error(kind: ErrorKind, message: String) -> PyErr {

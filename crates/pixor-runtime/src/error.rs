@@ -10,6 +10,34 @@ use pixor_config::ConfigError;
 use crate::options::Kernels;
 use crate::pipeline::voxelize::VoxelizeError;
 
+/// Any error and its causes as the one line the toolchain's fronts print (the `pixor`
+/// command, the C API's last error, the Python exceptions): each cause whose text the
+/// line does not hold yet, joined by `: `, and control characters escaped, since text
+/// quoted from a file (a tensor name, a TOML value) may hold newlines.
+pub fn one_line(error: &dyn std::error::Error) -> String {
+    let mut line = String::new();
+    let mut cause = Some(error);
+    while let Some(e) = cause {
+        let text = e.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line.push_str(": ");
+            }
+            line.push_str(&text);
+        }
+        cause = e.source();
+    }
+    line.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 /// Anything a [`crate::Detector`] can fail at.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

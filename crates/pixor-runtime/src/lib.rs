@@ -68,7 +68,7 @@ mod profile;
 pub use backends::{Backend, NetworkOutput, ORT_LIBRARY_VARIABLE};
 pub use detector::{Detection, Detector, FrameResult, GraphSummary, StageTimings};
 pub use error::{
-    DecodeError, ModelError, ModelErrorKind, NetworkError, OptionsError, RuntimeError,
+    one_line, DecodeError, ModelError, ModelErrorKind, NetworkError, OptionsError, RuntimeError,
 };
 pub use options::{DetectorOptions, GraphMode, Kernels, Threads, UnknownKernels};
 pub use pipeline::decode::{Candidate, Decoder};
