@@ -23,7 +23,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use crate::kernels::simd::{dispatch, ConvTile, Simd, TileFn, WithSimd};
+use crate::kernels::simd::{dispatch, ConvTile, Simd, TileChannels, WithSimd};
 use crate::options::Kernels;
 
 mod subsample;
@@ -39,20 +39,13 @@ const PREFETCH_TILES: usize = 2;
 /// The output channels of one tile of a convolution of `kind` on the kernel path `isa`
 /// (resolved).
 fn tile_channels(isa: Kernels, kind: ConvTile) -> usize {
-    #[derive(Clone, Copy)]
     struct Channels(ConvTile);
-    impl TileFn for Channels {
-        type Output = usize;
-        unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
-            C
-        }
-    }
     impl WithSimd for Channels {
         type Output = usize;
         #[inline(always)]
         unsafe fn with_simd<S: Simd>(self) -> usize {
-            let kind = self.0;
-            S::conv_tile(self, kind)
+            // SAFETY: `dispatch` runs this for `S` on a CPU that has it.
+            unsafe { S::conv_tile(TileChannels, self.0) }
         }
     }
     dispatch(isa, Channels(kind))

@@ -19,23 +19,18 @@
 use std::ops::Range;
 
 use crate::kernels::direct_conv::{for_each_piece, row_pieces, same_bits, Grids, SharedOut};
-use crate::kernels::simd::{dispatch, Lanes, Simd, TileFn, WithSimd};
+use crate::kernels::simd::{dispatch, Lanes, Simd, TileChannels, TileFn, WithSimd};
 use crate::options::Kernels;
 
 /// The output channels of one tile on the kernel path `isa` (resolved).
 fn tile_channels(isa: Kernels) -> usize {
     struct Channels;
-    impl TileFn for Channels {
-        type Output = usize;
-        unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
-            C
-        }
-    }
     impl WithSimd for Channels {
         type Output = usize;
         #[inline(always)]
         unsafe fn with_simd<S: Simd>(self) -> usize {
-            S::deconv_tile(self)
+            // SAFETY: `dispatch` runs this for `S` on a CPU that has it.
+            unsafe { S::deconv_tile(TileChannels) }
         }
     }
     dispatch(isa, Channels)

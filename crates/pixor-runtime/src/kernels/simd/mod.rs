@@ -202,6 +202,17 @@ pub(crate) trait TileFn {
     unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> Self::Output;
 }
 
+/// The tile's output channels `C`, as a [`TileFn`]: what the convolutions pack their
+/// weights by, asked of [`Simd::conv_tile`] or [`Simd::deconv_tile`] at load time.
+pub(crate) struct TileChannels;
+
+impl TileFn for TileChannels {
+    type Output = usize;
+    unsafe fn call<S: Simd, const C: usize, const V: usize>(self) -> usize {
+        C
+    }
+}
+
 /// A kernel's body, run for one instruction set by [`dispatch`]. Implementations mark
 /// `with_simd` `#[inline(always)]`, so that it is compiled inside the function for
 /// that instruction set.
