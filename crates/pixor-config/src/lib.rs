@@ -12,8 +12,13 @@
 #![deny(missing_docs)]
 
 mod layout;
+mod stages;
 
 pub use layout::{ChannelLayout, OutOfRange};
+pub use stages::{
+    Stages, BEV_NODE, BOXES_OUTPUT, DECODE_PREFIX, POINTS_INPUT, PREPROCESS_PREFIX, SCORES_OUTPUT,
+    STAGES_KEY,
+};
 
 use serde::{Deserialize, Serialize};
 
@@ -142,6 +147,49 @@ pub fn cell_index(v: f32, min: f32, res: f32) -> Option<i64> {
         // Saturating cast: ±inf and huge values land far outside any grid.
         Some(t as i64)
     }
+}
+
+/// Where each cell of one axis begins, as [`cell_index`] draws the line: element `k`
+/// (for `k` in `0..=n`) is the smallest f32 `v` with `cell_index(v, min, res) >= k`
+/// (+∞ if none is). `v` lies in cell `k` iff `bounds[k] <= v < bounds[k + 1]`: with these
+/// a graph finds a point's cell by comparisons alone, which every runtime computes
+/// exactly, where a division may be turned into a multiplication by the reciprocal.
+/// Costs a binary search over the f32 values per boundary.
+pub fn cell_boundaries(min: f32, res: f32, n: usize) -> Vec<f32> {
+    // f32 in numeric order as integers: negative values mirrored below zero.
+    fn key(v: f32) -> i64 {
+        let bits = v.to_bits() as i32 as i64;
+        if bits >= 0 {
+            bits
+        } else {
+            -(bits & 0x7fff_ffff)
+        }
+    }
+    fn value(key: i64) -> f32 {
+        if key >= 0 {
+            f32::from_bits(key as u32)
+        } else {
+            f32::from_bits((-key) as u32 | 0x8000_0000)
+        }
+    }
+    let at_least = |v: f32, k: i64| cell_index(v, min, res).is_some_and(|i| i >= k);
+    (0..=n as i64)
+        .map(|k| {
+            let (mut lo, mut hi) = (key(f32::MIN), key(f32::MAX));
+            if !at_least(f32::MAX, k) {
+                return f32::INFINITY;
+            }
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if at_least(value(mid), k) {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            value(lo)
+        })
+        .collect()
 }
 
 impl DetectorConfig {
@@ -295,6 +343,45 @@ impl DetectorConfig {
             return Err(invalid("pre_nms_top_k must be at least 1"));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod boundary_tests {
+    use super::*;
+
+    fn next_down(v: f32) -> f32 {
+        if v > 0.0 {
+            f32::from_bits(v.to_bits() - 1)
+        } else if v == 0.0 {
+            -f32::from_bits(1)
+        } else {
+            f32::from_bits(v.to_bits() + 1)
+        }
+    }
+
+    #[test]
+    fn each_boundary_is_the_first_value_of_its_cell() {
+        for (min, res, n) in [
+            (0.0f32, 0.1f32, 704),
+            (-40.0, 0.2, 400),
+            (-2.5, 0.1, 35),
+            (0.3, 0.7, 9),
+        ] {
+            let b = cell_boundaries(min, res, n);
+            assert_eq!(b.len(), n + 1);
+            for (k, &v) in b.iter().enumerate() {
+                assert_eq!(
+                    cell_index(v, min, res),
+                    Some(k as i64),
+                    "{min} {res} k={k} v={v}"
+                );
+                assert!(
+                    cell_index(next_down(v), min, res).unwrap() < k as i64,
+                    "k={k} v={v}"
+                );
+            }
+        }
     }
 }
 
