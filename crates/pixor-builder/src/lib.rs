@@ -22,12 +22,13 @@ pub mod onnx_read;
 pub mod onnx_write;
 pub mod params;
 pub mod profile;
+pub mod stages;
 pub mod weights;
 
 use std::path::Path;
 
 pub use ir::{Graph, Shape};
-pub use pixor_config::DetectorConfig;
+pub use pixor_config::{DetectorConfig, Stages};
 pub use profile::Profile;
 pub use weights::WeightMismatch;
 
@@ -166,10 +167,25 @@ impl Network {
         onnx_write::to_bytes(&self.graph, &self.config)
     }
 
+    /// As [`Self::onnx_bytes`], with the voxelizer and/or the decoder inside the graph
+    /// ([`stages::add_stages`]); `Stages::NETWORK` gives the plain export's bytes.
+    pub fn onnx_bytes_with(&self, stages: Stages) -> Vec<u8> {
+        use prost::Message;
+        let mut model = onnx_write::to_model_proto(&self.graph, &self.config);
+        stages::add_stages(&mut model, &self.config, stages)
+            .expect("a freshly written network always takes its stages");
+        model.encode_to_vec()
+    }
+
     /// Writes [`Self::onnx_bytes`] to `path` through [`write_atomically`]; refuses as it
     /// does.
     pub fn write_onnx(&self, path: &Path) -> Result<(), BuildError> {
         write_atomically(path, &self.onnx_bytes())
+    }
+
+    /// Writes [`Self::onnx_bytes_with`] to `path` through [`write_atomically`].
+    pub fn write_onnx_with(&self, path: &Path, stages: Stages) -> Result<(), BuildError> {
+        write_atomically(path, &self.onnx_bytes_with(stages))
     }
 
     /// What `pixor inspect` reports about this network ([`inspect::summarize`]).

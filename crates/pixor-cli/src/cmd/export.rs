@@ -1,16 +1,26 @@
 //! `pixor export`: profile (+ weights) → ONNX with the detector configuration.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use pixor_builder::{weights, Network, Profile};
+use pixor_builder::{onnx_read, weights, Network, Profile, Stages};
 
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("stages").multiple(true)))]
 pub struct ExportArgs {
     /// Architecture profile (a TOML file in models/).
-    #[arg(long)]
-    config: PathBuf,
+    #[arg(long, required_unless_present = "from_model")]
+    config: Option<PathBuf>,
+    /// A plain export (e.g. models/pixor-sim.onnx) to add --with-preprocess and/or
+    /// --with-decode to, its weights and metadata kept as they are.
+    #[arg(
+        long,
+        value_name = "ONNX",
+        conflicts_with_all = ["config", "weights", "fold_bn", "save_weights", "random_bn_stats"],
+        requires = "stages"
+    )]
+    from_model: Option<PathBuf>,
     /// Where to write the ONNX model.
     #[arg(long)]
     out: PathBuf,
@@ -30,12 +40,45 @@ pub struct ExportArgs {
     /// fresh BatchNorms are the identity and would hide a wrong folding or input order.
     #[arg(long, value_name = "SEED", conflicts_with = "weights")]
     random_bn_stats: Option<u64>,
+    /// Put the voxelizer inside the graph: input `points` (N, 4) float32, bit for bit the
+    /// runtime's BEV tensor (see README, "Self-contained models").
+    #[arg(long, group = "stages")]
+    with_preprocess: bool,
+    /// Put the decoder inside the graph: outputs `scores` (K) and `boxes` (K, 5: x, y,
+    /// yaw, w, l), the K = pre_nms_top_k best cells; oriented NMS stays outside.
+    #[arg(long, group = "stages")]
+    with_decode: bool,
+}
+
+/// `--from-model`: the plain export at `path` with `stages` added, written to `out`.
+fn add_stages_to(path: &Path, stages: Stages, out: &Path) -> anyhow::Result<ExitCode> {
+    use prost::Message;
+    let bytes = std::fs::read(path).with_context(|| path.display().to_string())?;
+    let mut model = onnx_read::decode(&bytes, path)?;
+    let config = onnx_read::read_config(&model, path)?;
+    pixor_builder::stages::add_stages(&mut model, &config, stages)
+        .map_err(|reason| anyhow::anyhow!("{}: {reason}", path.display()))?;
+    pixor_builder::write_atomically(out, &model.encode_to_vec())?;
+    eprintln!(
+        "wrote {} ({}, stages {stages})",
+        out.display(),
+        config.profile
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
-    let profile = Profile::load(&args.config)?;
+    let stages = Stages {
+        preprocess: args.with_preprocess,
+        decode: args.with_decode,
+    };
+    if let Some(path) = &args.from_model {
+        return add_stages_to(path, stages, &args.out);
+    }
+    let config_path = args.config.as_deref().expect("clap requires --config here");
+    let profile = Profile::load(config_path)?;
     let mut net = Network::from_profile(&profile, args.seed)
-        .with_context(|| format!("{}", args.config.display()))?;
+        .with_context(|| format!("{}", config_path.display()))?;
     if let Some(w) = &args.weights {
         net.import_weights(w)?;
     }
@@ -48,7 +91,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     } else {
         0
     };
-    net.write_onnx(&args.out)?;
+    net.write_onnx_with(&args.out, stages)?;
     if let (Some(path), Some(graph)) = (&args.save_weights, &unfolded) {
         weights::export(graph, path)?;
     }
@@ -66,5 +109,8 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
             String::new()
         }
     );
+    if !stages.is_network_only() {
+        eprintln!("stages {stages}");
+    }
     Ok(ExitCode::SUCCESS)
 }
