@@ -149,7 +149,12 @@ impl Detector {
         let kernels = options.kernels.resolve()?;
         let (pool, threads) = thread_pool(&options.threads)?;
         let model_error = |kind| ModelError::new(name, kind);
-        let (config, proto) = crate::graph::model::check_bytes(bytes).map_err(model_error)?;
+        let crate::graph::model::CheckedModel {
+            config,
+            proto,
+            network_bytes,
+        } = crate::graph::model::check_bytes(bytes).map_err(model_error)?;
+        let bytes = network_bytes.as_deref().unwrap_or(bytes);
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);
         let nms_iou = options.nms_iou.unwrap_or(config.nms_iou);
         for (what, value) in [

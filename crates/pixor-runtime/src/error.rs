@@ -148,6 +148,14 @@ pub enum ModelErrorKind {
         /// `(1, 1 or 6, H/4, W/4)` from the config.
         expected: Vec<i64>,
     },
+    /// A self-contained export whose stages cannot be taken out of the graph.
+    #[error("stages {stages}: {reason}")]
+    Stages {
+        /// The stages its metadata names.
+        stages: String,
+        /// What is missing.
+        reason: String,
+    },
     /// A buffer sized by the model does not fit in memory.
     #[error("cannot allocate {what} of shape {shape:?} ({mib} MiB)")]
     Allocation {

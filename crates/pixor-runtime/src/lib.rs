@@ -85,6 +85,6 @@ pub use profile::{NetworkProfile, NodeTimes};
 /// a model (or refuse it) before loading it. `name` names the model in errors.
 pub fn read_model_config(bytes: &[u8], name: &str) -> Result<DetectorConfig, ModelError> {
     graph::model::check_bytes(bytes)
-        .map(|(config, _)| config)
+        .map(|m| m.config)
         .map_err(|kind| ModelError::new(name, kind))
 }

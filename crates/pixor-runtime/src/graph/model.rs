@@ -92,23 +92,39 @@ fn declared_input_shape(proto: &pb::ModelProto) -> Result<Vec<i64>, ModelErrorKi
     static_dims(input)
 }
 
-/// Parses a model and checks it against its own `pixor.config`: one static float input of
-/// the configured shape, outputs `cls` and `reg` of the shapes the config implies. Every
-/// backend runs only models that pass this.
-pub(crate) fn check_bytes(
-    bytes: &[u8],
-) -> Result<(DetectorConfig, pb::ModelProto), ModelErrorKind> {
-    let proto = tract_onnx::onnx()
+/// A model read and checked: its configuration, its graph (the network alone), and, when
+/// stages were taken out of a self-contained export, the network's own bytes.
+pub(crate) struct CheckedModel {
+    pub(crate) config: DetectorConfig,
+    pub(crate) proto: pb::ModelProto,
+    pub(crate) network_bytes: Option<Vec<u8>>,
+}
+
+/// Parses a model, takes the network out of a self-contained export
+/// ([`super::stages::take_network_out`]) and checks it against its own `pixor.config`:
+/// one static float input of the configured shape, outputs `cls` and `reg` of the shapes
+/// the config implies. Every backend runs only models that pass this.
+pub(crate) fn check_bytes(bytes: &[u8]) -> Result<CheckedModel, ModelErrorKind> {
+    let mut proto = tract_onnx::onnx()
         .proto_model_for_read(&mut &*bytes)
         .map_err(|e| ModelErrorKind::NotOnnx {
             reason: e.to_string(),
         })?;
     let config = read_config(&proto)?;
+    let stages = super::stages::take_network_out(&mut proto, &config)?;
+    let network_bytes = (!stages.is_network_only()).then(|| {
+        use prost::Message;
+        proto.encode_to_vec()
+    });
     let declared = declared_input_shape(&proto)?;
     let expected: Vec<i64> = config.input_shape.iter().map(|&d| d as i64).collect();
     if declared != expected {
         return Err(ModelErrorKind::InputShape { declared, expected });
     }
     check_outputs(&proto, &config)?;
-    Ok((config, proto))
+    Ok(CheckedModel {
+        config,
+        proto,
+        network_bytes,
+    })
 }
