@@ -65,7 +65,9 @@ pub struct DetectArgs {
     /// convolutions, no fused units.
     #[arg(long)]
     plain_graph: bool,
-    /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`.
+    /// Write each frame's network input and outputs as `<frame>.{bev,cls,reg}.npy`, and
+    /// the decoder's candidates (the boxes NMS chose among, best first) as
+    /// `<frame>.candidates.npy`: K × 6 float64, score, x, y, yaw, w, l.
     #[arg(long)]
     dump: Option<PathBuf>,
     /// Print the per-stage timing table (median over frames).
@@ -77,7 +79,11 @@ pub struct DetectArgs {
     skip_existing: bool,
 }
 
-fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> anyhow::Result<()> {
+fn write_npy<T: ndarray_npy::WritableElement>(
+    path: &Path,
+    shape: &[usize],
+    data: &[T],
+) -> anyhow::Result<()> {
     let view = ndarray::ArrayViewD::from_shape(ndarray::IxDyn(shape), data)
         .with_context(|| format!("{}: tensor shape {shape:?}", path.display()))?;
     let mut bytes = Vec::new();
@@ -152,6 +158,19 @@ impl Batch<'_> {
                 &dir.join(format!("{frame}.reg.npy")),
                 &[1, 6, h, w],
                 maps.reg(),
+            )?;
+            let candidates = self.detector.last_candidates();
+            let rows: Vec<f64> = candidates
+                .iter()
+                .flat_map(|c| {
+                    let b = c.bbox;
+                    [c.score as f64, b.x, b.y, b.yaw, b.w, b.l]
+                })
+                .collect();
+            write_npy(
+                &dir.join(format!("{frame}.candidates.npy")),
+                &[candidates.len(), 6],
+                &rows,
             )?;
         }
         let text = match (self.args.format, &calib) {
