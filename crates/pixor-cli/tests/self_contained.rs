@@ -1,0 +1,317 @@
+//! Self-contained exports (`pixor export --with-preprocess --with-decode`): the graph run
+//! as a whole by tract, onnxruntime and OpenVINO, each stage held to the runtime's own
+//! voxelizer and decoder on the real frames and on awkward clouds (empty, one point,
+//! nothing in range, points exactly on every ROI boundary), for both channel layouts and
+//! the default model.
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use pixor_config::DetectorConfig;
+use pixor_runtime::{Candidate, Decoder, Kernels, Voxelizer};
+use tract_onnx::prelude::*;
+
+/// Metres and radians: the graph decodes in float32, the runtime in float64.
+const DECODE_TOL: f64 = 1e-5;
+
+fn pixor<S: AsRef<OsStr>>(args: &[S], ort: Option<&Path>) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_pixor"));
+    command.args(args).env_remove("ORT_DYLIB_PATH");
+    if let Some(lib) = ort {
+        command.env("ORT_DYLIB_PATH", lib);
+    }
+    command.output().unwrap()
+}
+
+fn run_ok<S: AsRef<OsStr>>(args: &[S], ort: Option<&Path>) {
+    let o = pixor(args, ort);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `which` as a self-contained export in `dir`: "default" adds both stages to the
+/// built-in model; a profile name exports it with seeded weights and BatchNorm statistics.
+fn export(which: &str, dir: &Path) -> PathBuf {
+    let out = dir.join(format!("{which}.full.onnx"));
+    let root = pixor_testkit::workspace_root();
+    let mut args: Vec<String> = vec!["export".into()];
+    if which == "default" {
+        args.extend([
+            "--from-model".into(),
+            root.join("models/pixor-sim.onnx").display().to_string(),
+        ]);
+    } else {
+        args.extend([
+            "--config".into(),
+            root.join(format!("models/{which}.toml"))
+                .display()
+                .to_string(),
+            "--seed".into(),
+            "5".into(),
+            "--random-bn-stats".into(),
+            "6".into(),
+        ]);
+    }
+    args.extend(["--with-preprocess", "--with-decode", "--out"].map(String::from));
+    args.push(out.display().to_string());
+    run_ok(&args, None);
+    out
+}
+
+fn config_of(model: &Path) -> DetectorConfig {
+    pixor_runtime::read_model_config(&std::fs::read(model).unwrap(), "model").unwrap()
+}
+
+fn next_down(v: f32) -> f32 {
+    if v > 0.0 {
+        f32::from_bits(v.to_bits() - 1)
+    } else if v == 0.0 {
+        -f32::from_bits(1)
+    } else {
+        f32::from_bits(v.to_bits() + 1)
+    }
+}
+
+/// Clouds no real sweep holds, as `(name, points)`.
+fn awkward_clouds(config: &DetectorConfig) -> Vec<(String, Vec<[f32; 4]>)> {
+    let (x, y, z) = (config.roi.x, config.roi.y, config.roi.z);
+    let mid = |r: [f32; 2]| 0.5 * (r[0] + r[1]);
+    let centre = [mid(x), mid(y), mid(z), 0.5];
+    let mut boundary = Vec::new();
+    for (axis, range) in [x, y, z].into_iter().enumerate() {
+        for v in [range[0], next_down(range[0]), range[1], next_down(range[1])] {
+            let mut p = centre;
+            p[axis] = v;
+            p[3] = 0.25 + 0.01 * boundary.len() as f32;
+            boundary.push(p);
+        }
+    }
+    // Columns whose means need the float64 sum and division: three points, and a
+    // negative reflectance the contract allows.
+    for r in [0.1, 0.7, 0.3] {
+        boundary.push([mid(x), mid(y), mid(z), r]);
+    }
+    boundary.push([x[0] + 1.0, mid(y), mid(z), -0.3]);
+    boundary.push([x[0] + 1.0, mid(y), mid(z), 0.2]);
+    vec![
+        ("empty".into(), vec![]),
+        ("one_point".into(), vec![centre]),
+        (
+            "out_of_range".into(),
+            vec![
+                [x[1] + 5.0, mid(y), mid(z), 0.3],
+                [x[0] - 1.0, mid(y), mid(z), 0.3],
+                [mid(x), y[1] + 1.0, mid(z), 0.3],
+                [mid(x), mid(y), f32::NAN, 0.3],
+                [f32::INFINITY, mid(y), mid(z), 0.3],
+            ],
+        ),
+        ("boundaries".into(), boundary),
+    ]
+}
+
+fn write_bin(path: &Path, points: &[[f32; 4]]) {
+    let bytes: Vec<u8> = points
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// The real frames and the awkward clouds of `config` (written into `dir`).
+fn frames(config: &DetectorConfig, dir: &Path) -> Vec<PathBuf> {
+    // The full sweeps (velodyne_reduced holds the same frames cropped).
+    let mut frames: Vec<PathBuf> = pixor_testkit::kitti_velodyne_files()
+        .into_iter()
+        .filter(|f| f.parent().is_some_and(|p| p.ends_with("velodyne")))
+        .collect();
+    assert!(!frames.is_empty(), "no real frames");
+    std::fs::create_dir_all(dir).unwrap();
+    for (name, points) in awkward_clouds(config) {
+        let path = dir.join(format!("{name}.bin"));
+        write_bin(&path, &points);
+        frames.push(path);
+    }
+    frames
+}
+
+fn yaw_gap(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::TAU);
+    d.min(std::f64::consts::TAU - d)
+}
+
+/// The whole graph in tract, inner tensors exposed: `[bev, cls, reg, scores, boxes]`.
+fn tract_outputs(model: &Path, points: &[[f32; 4]]) -> Vec<Vec<f32>> {
+    let n = points.len();
+    let plan = tract_onnx::onnx()
+        .model_for_path(model)
+        .unwrap()
+        .with_input_fact(0, f32::fact([n, 4]).into())
+        .unwrap()
+        .with_outputs_by_name(["bev", "cls", "reg", "scores", "boxes"])
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
+    let flat: Vec<f32> = points.iter().flatten().copied().collect();
+    let input = tract_ndarray::Array2::from_shape_vec((n, 4), flat).unwrap();
+    plan.run(tvec!(input.into_tensor().into()))
+        .unwrap()
+        .iter()
+        .map(|t| {
+            t.try_as_plain_ram()
+                .unwrap()
+                .as_slice::<f32>()
+                .unwrap()
+                .to_vec()
+        })
+        .collect()
+}
+
+#[test]
+fn tract_runs_the_self_contained_graph_bit_for_bit_with_the_runtime() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = export("default", dir.path());
+    let config = config_of(&model);
+    let mut voxelizer = Voxelizer::new(&config, Kernels::Portable).unwrap();
+    let decoder = Decoder::new(&config);
+    let mut bev = voxelizer.tensor().unwrap();
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for frame in frames(&config, &dir.path().join("clouds")) {
+        let points = pixor_kitti::read_velodyne(&frame).unwrap();
+        let outputs = tract_outputs(&model, &points);
+        let [graph_bev, cls, reg, scores, boxes] = outputs.as_slice() else {
+            panic!("five outputs")
+        };
+        voxelizer.voxelize(&points, &mut bev).unwrap();
+        let same = graph_bev.len() == bev.as_slice().len()
+            && graph_bev
+                .iter()
+                .zip(bev.as_slice())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            let plane = graph_bev.len() / config.channels.len();
+            let differing: Vec<(usize, f32, f32)> = graph_bev
+                .iter()
+                .zip(bev.as_slice())
+                .enumerate()
+                .filter(|(_, (a, b))| a.to_bits() != b.to_bits())
+                .map(|(i, (a, b))| (i / plane, *a, *b))
+                .take(5)
+                .collect();
+            panic!(
+                "{}: tract's bev differs from the runtime's voxelizer: (channel, graph, runtime) {differing:?}",
+                frame.display()
+            );
+        }
+
+        // Every cell passes: the decoder's candidates are the graph's K rows.
+        decoder
+            .decode(cls, reg, f32::NEG_INFINITY, &mut candidates)
+            .unwrap();
+        assert_eq!(candidates.len(), scores.len(), "{}", frame.display());
+        for (i, c) in candidates.iter().enumerate() {
+            let b: [f64; 5] = std::array::from_fn(|j| boxes[i * 5 + j] as f64);
+            assert_eq!(
+                c.score.to_bits(),
+                scores[i].to_bits(),
+                "{} row {i}",
+                frame.display()
+            );
+            let gaps = [
+                (c.bbox.x - b[0]).abs(),
+                (c.bbox.y - b[1]).abs(),
+                yaw_gap(c.bbox.yaw, b[2]),
+                (c.bbox.w - b[3]).abs(),
+                (c.bbox.l - b[4]).abs(),
+            ];
+            assert!(
+                gaps.iter().all(|g| *g <= DECODE_TOL),
+                "{} row {i}: {c:?} vs {b:?}",
+                frame.display()
+            );
+        }
+    }
+}
+
+/// Whether the verification Python has OpenVINO (tools/requirements.txt installs it).
+fn has_openvino(python: &Path) -> bool {
+    let found = Command::new(python)
+        .args(["-c", "import openvino"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        pixor_testkit::skip(
+            &pixor_testkit::current_test(),
+            pixor_testkit::Missing::Python,
+            &format!(
+                "{} has no openvino (pip install -r tools/requirements.txt)",
+                python.display()
+            ),
+        );
+    }
+    found
+}
+
+#[test]
+fn onnxruntime_and_openvino_run_the_self_contained_graph_as_the_runtime_does() {
+    let (Some(python), Some(ort)) = (pixor_testkit::python(), pixor_testkit::ort_library()) else {
+        return;
+    };
+    if !has_openvino(&python) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for which in ["default", "pixor-kitti", "pixor-ph-kitti"] {
+        let model = export(which, dir.path());
+        let config = config_of(&model);
+        let frames = frames(&config, &dir.path().join(format!("{which}-clouds")));
+        // The runtime's voxelizer (tract) and its decoder on onnxruntime's maps.
+        let dumps = [("tract", "dump"), ("ort", "candidates")].map(|(backend, what)| {
+            let dump = dir.path().join(format!("{which}-{what}"));
+            let mut args: Vec<&OsStr> = vec![
+                "detect".as_ref(),
+                "--backend".as_ref(),
+                backend.as_ref(),
+                "--model".as_ref(),
+                model.as_os_str(),
+                "--dump".as_ref(),
+                dump.as_os_str(),
+                "--out".as_ref(),
+            ];
+            let out = dump.join("detections");
+            args.push(out.as_os_str());
+            args.extend(frames.iter().map(|f| f.as_os_str()));
+            run_ok(&args, Some(&ort));
+            dump
+        });
+        let mut args: Vec<&OsStr> = vec!["--model".as_ref(), model.as_os_str()];
+        args.extend(
+            [
+                "--runtime",
+                "onnxruntime",
+                "--runtime",
+                "openvino",
+                "--dump",
+            ]
+            .map(OsStr::new),
+        );
+        args.push(dumps[0].as_os_str());
+        args.push("--candidates".as_ref());
+        args.push(dumps[1].as_os_str());
+        args.extend(frames.iter().map(|f| f.as_os_str()));
+        let report = pixor_testkit::run_tool(&python, "check_self_contained.py", &args);
+        assert!(report.trim_end().ends_with("OK"), "{report}");
+        assert_eq!(
+            report
+                .lines()
+                .filter(|l| l.ends_with(" ok") || l.contains(" ok ("))
+                .count(),
+            2 * frames.len(),
+            "{report}"
+        );
+        eprintln!("{report}");
+    }
+}
