@@ -25,4 +25,4 @@ pub mod voxels;
 
 pub use detections::{compare_detections, BoxSets, Decisions, DetectionsReport, ScoredBox};
 pub use maps::{compare_map, MapReport};
-pub use voxels::{compare_voxels, VoxelReport};
+pub use voxels::{compare_voxels, compare_voxels_allowing, VoxelReport};

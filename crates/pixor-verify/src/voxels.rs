@@ -1,4 +1,6 @@
-//! The voxel stage: two NCHW input tensors compared bit for bit.
+//! The voxel stage: two NCHW input tensors compared bit for bit (or, for a runtime
+//! without float64, the last channel, the mean reflectance, within some units in the
+//! last place).
 
 use serde::Serialize;
 
@@ -25,8 +27,11 @@ pub struct CellDifference {
 pub struct VoxelReport {
     /// Cells compared (C × H × W); 0 when the shapes disagree.
     pub cells: usize,
-    /// Cells whose bits differ, all of them counted.
+    /// Cells whose bits differ beyond what is allowed, all of them counted.
     pub differing: usize,
+    /// Cells of the last channel whose bits differ within the allowance (0 when none
+    /// is given).
+    pub tolerated: usize,
     /// The first [`LISTED_CELLS`] differing cells in memory order.
     pub first_differences: Vec<CellDifference>,
     /// Set when the tensors cannot be compared at all.
@@ -41,11 +46,38 @@ pub struct VoxelReport {
 /// Never fails: slices whose lengths do not match `shape` give a report with
 /// `shape_error` set and `ok` false. One pass over the cells.
 pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> VoxelReport {
+    compare_voxels_allowing(ours, reference, shape, 0)
+}
+
+/// Units in the last place between two finite f32 values of the same sign or zero.
+fn ulps_apart(a: f32, b: f32) -> u64 {
+    let key = |v: f32| {
+        let bits = v.to_bits() as i32 as i64;
+        if bits < 0 {
+            -(bits & 0x7fff_ffff)
+        } else {
+            bits
+        }
+    };
+    key(a).abs_diff(key(b))
+}
+
+/// As [`compare_voxels`], except that values of the last channel (the mean reflectance)
+/// may differ by up to `last_channel_ulps` units in the last place: what a runtime that
+/// computes the contract's float64 sums in float32 gets. Such cells are counted in
+/// `tolerated`, not `differing`.
+pub fn compare_voxels_allowing(
+    ours: &[f32],
+    reference: &[f32],
+    shape: [usize; 4],
+    last_channel_ulps: u32,
+) -> VoxelReport {
     let cells = shape.iter().product::<usize>();
     if ours.len() != cells || reference.len() != cells {
         return VoxelReport {
             cells: 0,
             differing: 0,
+            tolerated: 0,
             first_differences: Vec::new(),
             shape_error: Some(format!(
                 "shape {shape:?} has {cells} cells, ours has {}, the reference {}",
@@ -56,10 +88,20 @@ pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> Vox
         };
     }
     let (h, w) = (shape[2], shape[3]);
-    let mut differing = 0;
+    let last_channel = (shape[1].saturating_sub(1)) * h * w;
+    let (mut differing, mut tolerated) = (0, 0);
     let mut first_differences = Vec::new();
     for (i, (a, b)) in ours.iter().zip(reference).enumerate() {
         if a.to_bits() != b.to_bits() {
+            let allowed = last_channel_ulps > 0
+                && i >= last_channel
+                && a.is_finite()
+                && b.is_finite()
+                && ulps_apart(*a, *b) <= last_channel_ulps as u64;
+            if allowed {
+                tolerated += 1;
+                continue;
+            }
             differing += 1;
             if first_differences.len() < LISTED_CELLS {
                 first_differences.push(CellDifference {
@@ -75,6 +117,7 @@ pub fn compare_voxels(ours: &[f32], reference: &[f32], shape: [usize; 4]) -> Vox
     VoxelReport {
         cells,
         differing,
+        tolerated,
         first_differences,
         shape_error: None,
         ok: differing == 0,
@@ -105,6 +148,21 @@ mod tests {
                 reference: 1.0
             }]
         );
+    }
+
+    #[test]
+    fn an_allowance_covers_the_last_channel_only() {
+        let shape = [1, 2, 1, 2];
+        let a = [1.0f32, 1.0, 0.5, 0.5];
+        let mut b = a;
+        b[2] = f32::from_bits(0.5f32.to_bits() + 3);
+        assert!(!compare_voxels(&a, &b, shape).ok);
+        let r = compare_voxels_allowing(&a, &b, shape, 3);
+        assert!(r.ok && r.tolerated == 1 && r.differing == 0, "{r:?}");
+        assert!(!compare_voxels_allowing(&a, &b, shape, 2).ok);
+        b[0] = f32::from_bits(1.0f32.to_bits() + 1);
+        let r = compare_voxels_allowing(&a, &b, shape, 3);
+        assert_eq!((r.differing, r.first_differences[0].channel), (1, 0));
     }
 
     #[test]
