@@ -311,3 +311,166 @@ fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
         );
     }
 }
+
+/// The verification Python with OpenVINO, or a skip.
+fn openvino_python() -> Option<PathBuf> {
+    let python = pixor_testkit::python()?;
+    let found = std::process::Command::new(&python)
+        .args(["-c", "import openvino"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        pixor_testkit::skip(
+            &pixor_testkit::current_test(),
+            pixor_testkit::Missing::Python,
+            &format!(
+                "{} has no openvino (pip install -r tools/requirements.txt)",
+                python.display()
+            ),
+        );
+    }
+    found.then_some(python)
+}
+
+fn real_frames() -> PathBuf {
+    pixor_testkit::kitti_dir().join("velodyne")
+}
+
+#[test]
+fn verify_against_openvino_passes_on_the_real_frames_for_both_profiles_and_the_default_model() {
+    let (Some(python), Some(ort)) = (openvino_python(), pixor_testkit::ort_library()) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    for sub in ["a", "b", "c"] {
+        std::fs::create_dir_all(dir.path().join(sub)).unwrap();
+    }
+    // A copy: verify writes its report beside the model.
+    let default = dir.path().join("c/pixor-sim.onnx");
+    std::fs::copy(
+        pixor_testkit::workspace_root().join("models/pixor-sim.onnx"),
+        &default,
+    )
+    .unwrap();
+    for (name, model) in [
+        (
+            "pixor-kitti",
+            export(&model_profile("pixor-kitti"), &dir.path().join("a")),
+        ),
+        (
+            "pixor-ph-kitti",
+            export(&model_profile("pixor-ph-kitti"), &dir.path().join("b")),
+        ),
+        ("default", default),
+    ] {
+        let (o, report) = verify(
+            &model,
+            &[real_frames()],
+            &python,
+            &ort,
+            &["--reference", "openvino"],
+        );
+        assert!(
+            o.status.success(),
+            "{name}: {}\n{}",
+            stderr(&o),
+            String::from_utf8_lossy(&o.stdout)
+        );
+        assert_eq!(report["reference_runtime"], "openvino");
+        let frames = report["frames"].as_array().unwrap();
+        assert_eq!(frames.len(), 9, "{name}");
+        for f in frames {
+            assert_eq!(f["voxels"]["differing"], 0, "{f}");
+            assert!(
+                f["detections"]["matched"].as_u64().unwrap() > 0,
+                "{name}: {f}"
+            );
+            assert!(
+                f["graph_stages"].is_null(),
+                "a plain export has no stages: {f}"
+            );
+        }
+    }
+}
+
+#[test]
+fn verify_runs_a_self_contained_exports_stages_in_either_runtime_and_catches_a_broken_one() {
+    let (Some(python), Some(ort)) = (openvino_python(), pixor_testkit::ort_library()) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let default = pixor_testkit::workspace_root().join("models/pixor-sim.onnx");
+    let variants = [
+        ("full", &["--with-preprocess", "--with-decode"][..]),
+        ("preprocess", &["--with-preprocess"][..]),
+        ("decode", &["--with-decode"][..]),
+    ];
+    for (variant, flags) in variants {
+        std::fs::create_dir_all(dir.path().join(variant)).unwrap();
+        let model = dir.path().join(variant).join("model.onnx");
+        let mut args: Vec<&OsStr> = vec![
+            "export".as_ref(),
+            "--from-model".as_ref(),
+            default.as_os_str(),
+        ];
+        args.extend(flags.iter().map(OsStr::new));
+        args.extend(["--out".as_ref(), model.as_os_str()]);
+        let o = pixor(&args, None);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let references: &[&str] = if variant == "full" {
+            &["onnxruntime", "openvino"]
+        } else {
+            &["onnxruntime"]
+        };
+        for &reference in references {
+            let (o, report) = verify(
+                &model,
+                &[real_frames()],
+                &python,
+                &ort,
+                &["--reference", reference],
+            );
+            assert!(
+                o.status.success(),
+                "{variant} {reference}: {}\n{}",
+                stderr(&o),
+                String::from_utf8_lossy(&o.stdout)
+            );
+            for f in report["frames"].as_array().unwrap() {
+                let g = &f["graph_stages"];
+                assert_eq!(g["ok"], true, "{variant} {reference}: {f}");
+                assert_eq!(g["voxels"].is_null(), variant == "decode", "{g}");
+                assert_eq!(g["decode"].is_null(), variant == "preprocess", "{g}");
+                if variant != "decode" {
+                    assert_eq!(g["voxels"]["differing"], 0, "{g}");
+                    if reference == "onnxruntime" {
+                        assert_eq!(g["voxels"]["tolerated"], 0, "onnxruntime has float64: {g}");
+                    }
+                }
+                if variant != "preprocess" {
+                    assert_eq!(g["decode"]["rows"], 1000, "{g}");
+                    assert_eq!(g["decode"]["scores_equal"], true, "{g}");
+                }
+            }
+        }
+    }
+    let model = dir.path().join("full/model.onnx");
+    let frame = real_frames().join("000008.bin");
+    let (o, report) = verify(
+        &model,
+        &[frame],
+        &python,
+        &ort,
+        &["--inject-fault", "graph-stages"],
+    );
+    assert!(!o.status.success(), "a broken graph stage must fail");
+    assert!(
+        stderr(&o).contains("000008 at graph-stages"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        report["frames"][0]["failed_stages"],
+        serde_json::json!(["graph-stages"])
+    );
+}

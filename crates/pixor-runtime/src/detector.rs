@@ -153,6 +153,7 @@ impl Detector {
             config,
             proto,
             network_bytes,
+            ..
         } = crate::graph::model::check_bytes(bytes).map_err(model_error)?;
         let bytes = network_bytes.as_deref().unwrap_or(bytes);
         let score_threshold = options.score_threshold.unwrap_or(config.score_threshold);

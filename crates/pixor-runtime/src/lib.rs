@@ -88,3 +88,19 @@ pub fn read_model_config(bytes: &[u8], name: &str) -> Result<DetectorConfig, Mod
         .map(|m| m.config)
         .map_err(|kind| ModelError::new(name, kind))
 }
+
+/// The network alone of any export, checked as [`read_model_config`] checks it: the
+/// stages a self-contained export held besides the network (`pixor export
+/// --with-preprocess`, `--with-decode`), and the network's ONNX bytes (`bytes` themselves
+/// for a plain export). What another runtime is given to run the network stage alone.
+pub fn network_of<'a>(
+    bytes: &'a [u8],
+    name: &str,
+) -> Result<(pixor_config::Stages, std::borrow::Cow<'a, [u8]>), ModelError> {
+    let checked = graph::model::check_bytes(bytes).map_err(|kind| ModelError::new(name, kind))?;
+    let network = match checked.network_bytes {
+        Some(b) => std::borrow::Cow::Owned(b),
+        None => std::borrow::Cow::Borrowed(bytes),
+    };
+    Ok((checked.stages, network))
+}

@@ -97,6 +97,7 @@ fn declared_input_shape(proto: &pb::ModelProto) -> Result<Vec<i64>, ModelErrorKi
 pub(crate) struct CheckedModel {
     pub(crate) config: DetectorConfig,
     pub(crate) proto: pb::ModelProto,
+    pub(crate) stages: pixor_config::Stages,
     pub(crate) network_bytes: Option<Vec<u8>>,
 }
 
@@ -125,6 +126,7 @@ pub(crate) fn check_bytes(bytes: &[u8]) -> Result<CheckedModel, ModelErrorKind> 
     Ok(CheckedModel {
         config,
         proto,
+        stages,
         network_bytes,
     })
 }

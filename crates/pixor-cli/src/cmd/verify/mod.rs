@@ -1,27 +1,61 @@
-//! `pixor verify`: each frame through tract and onnxruntime, checked stage by stage.
+//! `pixor verify`: each frame through tract and a reference runtime, checked stage by stage.
 //!
 //! The voxel grid is checked against the numpy reference, the network maps of tract
-//! against onnxruntime's on the same tensor, and the final boxes of both pipelines
-//! against each other ([`pixor_verify`] holds the checks and their tolerances).
+//! against the reference runtime's on the same tensor, and the final boxes of both
+//! pipelines against each other ([`pixor_verify`] holds the checks and their tolerances).
+//! The reference is onnxruntime, linked at run time (a second whole pipeline), or a
+//! runtime served from its Python package ([`served`]: OpenVINO), which runs the network
+//! on tract's own tensor, its maps decoded as the runtime decodes. A self-contained
+//! export's stages are also run whole in the reference runtime ([`graph_stages`]).
 
+mod graph_stages;
 mod reference;
 mod report;
+mod served;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use pixor_runtime::{
-    Backend, Candidate, Detection, Detector, DetectorOptions, FrameResult, NetworkOutput,
-};
+use pixor_runtime::{Backend, Candidate, Detection, Detector, DetectorOptions};
 use pixor_verify::{
     compare_detections, compare_map, compare_voxels, BoxSets, Decisions, ScoredBox,
 };
 
 use super::detect::{check_unique_frames, expand_inputs, frame_name};
 use super::runtime_args::{KernelArgs, OrtArgs};
+use graph_stages::GraphStages;
 use reference::VoxelReference;
 use report::{FrameReport, NetworkReport, Stage, Tolerances, VerifyReport};
+use served::ModelServer;
+
+/// The runtime tract is held to.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReferenceName {
+    /// onnxruntime, linked at run time (--ort-lib or $ORT_DYLIB_PATH).
+    Onnxruntime,
+    /// OpenVINO's CPU plugin, from the Python's `openvino` package.
+    Openvino,
+}
+
+impl ReferenceName {
+    fn name(self) -> &'static str {
+        match self {
+            ReferenceName::Onnxruntime => "onnxruntime",
+            ReferenceName::Openvino => "openvino",
+        }
+    }
+
+    /// Units in the last place the mean-reflectance channel of a graph's own voxelizer
+    /// may be off by: OpenVINO's CPU plugin computes float64 tensors in float32, so the
+    /// contract's float64 sums are float32 sums there.
+    fn mean_reflectance_ulps(self) -> u32 {
+        match self {
+            ReferenceName::Onnxruntime => 0,
+            ReferenceName::Openvino => graph_stages::FLOAT32_RUNTIME_MEAN_ULPS,
+        }
+    }
+}
 
 #[derive(clap::Args)]
 pub struct VerifyArgs {
@@ -31,11 +65,15 @@ pub struct VerifyArgs {
     /// Velodyne `.bin` files, or folders of them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
+    /// The runtime to hold tract to.
+    #[arg(long, value_enum, default_value = "onnxruntime")]
+    reference: ReferenceName,
     #[command(flatten)]
     ort: OrtArgs,
     #[command(flatten)]
     kernels: KernelArgs,
-    /// Python with numpy for the voxelizer reference; default $PIXOR_PYTHON, else python3.
+    /// Python with numpy for the voxelizer reference (and the reference runtime's package
+    /// where it is served from Python); default $PIXOR_PYTHON, else python3.
     #[arg(long)]
     python: Option<PathBuf>,
     /// Override the model's score threshold (both pipelines).
@@ -58,10 +96,95 @@ pub struct VerifyArgs {
     inject_fault: Option<Stage>,
 }
 
+/// The reference side's network: a whole second pipeline, or a served network.
+enum ReferenceNetwork {
+    /// onnxruntime through the runtime's own backend: voxelizer, network, decoder, NMS.
+    Linked(Box<Detector>),
+    /// A runtime served from Python, given tract's input tensor; its maps decoded and
+    /// NMS applied by the runtime's decoder with tract's thresholds.
+    Served {
+        server: ModelServer,
+        input: String,
+        candidates: Vec<Candidate>,
+    },
+}
+
+/// What the reference side made of one frame.
+struct ReferenceRun {
+    kept: Vec<ScoredBox>,
+    candidates: Vec<ScoredBox>,
+    cls: Vec<f32>,
+    reg: Vec<f32>,
+    /// The tensor it voxelized itself, where it did.
+    input: Option<Vec<f32>>,
+}
+
+impl ReferenceNetwork {
+    fn run(
+        &mut self,
+        points: &[[f32; 4]],
+        bev: &[f32],
+        tract: &Detector,
+    ) -> anyhow::Result<ReferenceRun> {
+        match self {
+            ReferenceNetwork::Linked(ort) => {
+                let (result, maps) = ort.detect_with_maps(points)?;
+                let (cls, reg) = maps.into_parts();
+                Ok(ReferenceRun {
+                    kept: scored(&result.detections),
+                    candidates: scored_candidates(ort.last_candidates()),
+                    cls,
+                    reg,
+                    input: ort.last_input().map(|t| t.into_owned()),
+                })
+            }
+            ReferenceNetwork::Served {
+                server,
+                input,
+                candidates,
+            } => {
+                let shape = tract.config().input_shape;
+                let tensor = ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&shape), bev.to_vec())?;
+                let mut outputs = server.run(&[(input.as_str(), tensor)])?;
+                let mut take = |name: &str| {
+                    outputs
+                        .remove(name)
+                        .map(|a| a.iter().copied().collect::<Vec<f32>>())
+                        .with_context(|| format!("no output {name}"))
+                };
+                let (cls, reg) = (take("cls")?, take("reg")?);
+                pixor_runtime::Decoder::new(tract.config()).decode(
+                    &cls,
+                    &reg,
+                    tract.score_threshold(),
+                    candidates,
+                )?;
+                let boxes: Vec<pixor_geometry::BevBox> =
+                    candidates.iter().map(|c| c.bbox).collect();
+                let scores: Vec<f32> = candidates.iter().map(|c| c.score).collect();
+                let kept = pixor_geometry::nms(&boxes, &scores, tract.nms_iou())?;
+                let kept = kept
+                    .into_iter()
+                    .map(|i| ScoredBox::new(candidates[i].bbox, candidates[i].score as f64))
+                    .collect();
+                Ok(ReferenceRun {
+                    kept,
+                    candidates: scored_candidates(candidates),
+                    cls,
+                    reg,
+                    input: None,
+                })
+            }
+        }
+    }
+}
+
 struct Pipelines {
     tract: Detector,
-    ort: Detector,
-    reference: VoxelReference,
+    reference: ReferenceNetwork,
+    reference_name: ReferenceName,
+    graph_stages: Option<GraphStages>,
+    voxels: VoxelReference,
     fault: Option<Stage>,
 }
 
@@ -84,15 +207,6 @@ fn same_bits(a: &[f32], b: &[f32]) -> bool {
 }
 
 impl Pipelines {
-    fn run_both(
-        &mut self,
-        points: &[[f32; 4]],
-    ) -> anyhow::Result<((FrameResult, NetworkOutput), (FrameResult, NetworkOutput))> {
-        let ours = self.tract.detect_with_maps(points).context("tract")?;
-        let reference = self.ort.detect_with_maps(points).context("onnxruntime")?;
-        Ok((ours, reference))
-    }
-
     fn frame(&mut self, path: &Path) -> FrameReport {
         let mut report = FrameReport {
             frame: frame_name(path),
@@ -101,6 +215,7 @@ impl Pipelines {
             voxels: None,
             network: None,
             detections: None,
+            graph_stages: None,
             failed_stages: Vec::new(),
         };
         let points = match pixor_kitti::read_velodyne(path) {
@@ -111,34 +226,57 @@ impl Pipelines {
                 return report;
             }
         };
-        let ((ours, ours_maps), (theirs, theirs_maps)) = match self.run_both(&points) {
+        let (ours, ours_maps) = match self.tract.detect_with_maps(&points) {
             Ok(r) => r,
             Err(e) => {
-                report.error = Some(format!("network: {e:#}"));
+                report.error = Some(format!("network: tract: {e:#}"));
                 report.failed_stages.push(Stage::Network);
                 return report;
             }
         };
-        let mut ours_bev = self.tract.last_input().unwrap_or_default();
+        let Pipelines {
+            tract,
+            reference,
+            reference_name,
+            graph_stages,
+            voxels,
+            fault,
+        } = self;
+        let mut ours_bev = tract.last_input().unwrap_or_default();
+        let theirs = match reference.run(&points, &ours_bev, tract) {
+            Ok(r) => r,
+            Err(e) => {
+                report.error = Some(format!("network: {}: {e:#}", reference_name.name()));
+                report.failed_stages.push(Stage::Network);
+                return report;
+            }
+        };
         // Also checks the columns tract's stem read against the dense tensor onnxruntime read.
-        let same_input = same_bits(&ours_bev, &self.ort.last_input().unwrap_or_default());
-        let shape = self.tract.config().input_shape;
-        match self.reference.voxelize(path) {
+        let same_input = theirs
+            .input
+            .as_ref()
+            .is_none_or(|input| same_bits(&ours_bev, input));
+        let shape = tract.config().input_shape;
+        let expected = match voxels.voxelize(path) {
             Ok(expected) => {
-                if self.fault == Some(Stage::Voxels) {
+                if *fault == Some(Stage::Voxels) {
                     flip_first_occupied(ours_bev.to_mut());
                 }
                 report.voxels = Some(compare_voxels(&ours_bev, &expected, shape));
+                Some(expected)
             }
-            Err(e) => report.error = Some(format!("voxels: {e:#}")),
-        }
+            Err(e) => {
+                report.error = Some(format!("voxels: {e:#}"));
+                None
+            }
+        };
         let (mut ours_cls, ours_reg) = ours_maps.into_parts();
-        if self.fault == Some(Stage::Network) {
+        if *fault == Some(Stage::Network) {
             perturb_peak(&mut ours_cls);
         }
         let (cls, reg) = (
-            compare_map("cls", &ours_cls, theirs_maps.cls()),
-            compare_map("reg", &ours_reg, theirs_maps.reg()),
+            compare_map("cls", &ours_cls, &theirs.cls),
+            compare_map("reg", &ours_reg, &theirs.reg),
         );
         let network_ok = same_input && cls.ok && reg.ok;
         report.network = Some(NetworkReport {
@@ -148,37 +286,50 @@ impl Pipelines {
             ok: network_ok,
         });
         let mut ours_boxes = scored(&ours.detections);
-        if self.fault == Some(Stage::Detections) {
+        if *fault == Some(Stage::Detections) {
             shift_first_box(&mut ours_boxes);
         }
-        let (score_threshold, nms_iou) = (self.tract.score_threshold(), self.tract.nms_iou());
         let decisions = Decisions {
-            score_threshold: score_threshold as f64,
-            nms_iou,
-            pre_nms_top_k: self.tract.config().pre_nms_top_k,
+            score_threshold: tract.score_threshold() as f64,
+            nms_iou: tract.nms_iou(),
+            pre_nms_top_k: tract.config().pre_nms_top_k,
         };
-        let (ours_candidates, theirs_candidates) = (
-            scored_candidates(self.tract.last_candidates()),
-            scored_candidates(self.ort.last_candidates()),
-        );
-        let theirs_boxes = scored(&theirs.detections);
+        let ours_candidates = scored_candidates(tract.last_candidates());
         report.detections = Some(compare_detections(
             BoxSets {
                 kept: &ours_boxes,
                 candidates: &ours_candidates,
             },
             BoxSets {
-                kept: &theirs_boxes,
-                candidates: &theirs_candidates,
+                kept: &theirs.kept,
+                candidates: &theirs.candidates,
             },
             &decisions,
         ));
+        if let Some(stages) = graph_stages {
+            report.graph_stages = Some(match &expected {
+                Some(expected) => stages.check(
+                    &points,
+                    &ours_bev,
+                    expected,
+                    shape,
+                    *fault == Some(Stage::GraphStages),
+                ),
+                None => {
+                    graph_stages::StagesReport::failed("no voxelizer reference to compare with")
+                }
+            });
+        }
         let verdicts = [
             (Stage::Voxels, report.voxels.as_ref().is_some_and(|v| v.ok)),
             (Stage::Network, network_ok),
             (
                 Stage::Detections,
                 report.detections.as_ref().is_some_and(|d| d.ok),
+            ),
+            (
+                Stage::GraphStages,
+                report.graph_stages.as_ref().is_none_or(|g| g.ok),
             ),
         ];
         report.failed_stages = verdicts
@@ -239,17 +390,66 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         options
     };
     let model = args.model.as_deref();
+    // A missing onnxruntime library is the first thing to say.
+    let ort_backend = (args.reference == ReferenceName::Onnxruntime)
+        .then(|| args.ort.backend())
+        .transpose()?;
     let tract = crate::default_model::load_detector(model, &options(Backend::Tract))?;
-    let ort = crate::default_model::load_detector(model, &options(args.ort.backend()?))?;
-    let reference = VoxelReference::new(args.python.as_deref(), &tract.config().to_json())?;
+    let voxels = VoxelReference::new(args.python.as_deref(), &tract.config().to_json())?;
     let voxel_reference = format!(
         "tools/voxelize_reference.py on {}",
-        reference.python().display()
+        voxels.python().display()
     );
+    let bytes = match model {
+        Some(path) => std::fs::read(path).with_context(|| path.display().to_string())?,
+        None => crate::default_model::BYTES.to_vec(),
+    };
+    let name = crate::default_model::display_name(model);
+    let (stages, network) = pixor_runtime::network_of(&bytes, &name)?;
+    let python = voxels.python().to_path_buf();
+    let reference = match ort_backend {
+        Some(backend) => ReferenceNetwork::Linked(Box::new(crate::default_model::load_detector(
+            model,
+            &options(backend),
+        )?)),
+        None => {
+            let server = ModelServer::start(&python, "openvino", &network, &[], args.threads)
+                .with_context(|| format!("{name}: the reference runtime"))?;
+            let [input] = server.inputs() else {
+                anyhow::bail!(
+                    "{name}: the network has {} inputs, expected one",
+                    server.inputs().len()
+                );
+            };
+            ReferenceNetwork::Served {
+                input: input.clone(),
+                server,
+                candidates: Vec::new(),
+            }
+        }
+    };
+    let graph_stages = if stages.is_network_only() {
+        None
+    } else {
+        Some(
+            GraphStages::start(
+                &python,
+                args.reference.name(),
+                &bytes,
+                stages,
+                tract.config(),
+                args.reference.mean_reflectance_ulps(),
+                args.threads,
+            )
+            .with_context(|| format!("{name}: its stages in {}", args.reference.name()))?,
+        )
+    };
     let mut pipelines = Pipelines {
         tract,
-        ort,
         reference,
+        reference_name: args.reference,
+        graph_stages,
+        voxels,
         fault: args.inject_fault,
     };
     let frames: Vec<FrameReport> = files.iter().map(|f| pipelines.frame(f)).collect();
@@ -270,7 +470,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let report = VerifyReport {
         model: crate::default_model::display_name(model),
         ours,
-        reference_runtime: "onnxruntime",
+        reference_runtime: args.reference.name(),
         voxel_reference,
         tolerances: Tolerances::default(),
         frames,

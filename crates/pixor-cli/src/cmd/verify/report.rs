@@ -12,6 +12,9 @@ pub enum Stage {
     Voxels,
     Network,
     Detections,
+    /// A self-contained export's own voxelizer and decoder, run whole.
+    #[serde(rename = "graph-stages")]
+    GraphStages,
 }
 
 impl Stage {
@@ -21,6 +24,7 @@ impl Stage {
             Stage::Voxels => "voxels",
             Stage::Network => "network",
             Stage::Detections => "detections",
+            Stage::GraphStages => "graph-stages",
         }
     }
 }
@@ -44,6 +48,8 @@ pub struct FrameReport {
     pub voxels: Option<VoxelReport>,
     pub network: Option<NetworkReport>,
     pub detections: Option<DetectionsReport>,
+    /// A self-contained export's stages in the reference runtime.
+    pub graph_stages: Option<super::graph_stages::StagesReport>,
     pub failed_stages: Vec<Stage>,
 }
 
@@ -55,6 +61,10 @@ pub struct Tolerances {
     pub match_iou: f64,
     pub score_tol: f64,
     pub centre_tol_m: f64,
+    /// A self-contained export's decoded boxes against the runtime's decoder.
+    pub graph_decode_tol: f64,
+    /// Its voxelizer's mean reflectance in a runtime without float64.
+    pub graph_mean_ulps_float32_runtime: u32,
 }
 
 impl Default for Tolerances {
@@ -66,6 +76,8 @@ impl Default for Tolerances {
             match_iou: detections::MATCH_IOU,
             score_tol: detections::SCORE_TOL,
             centre_tol_m: detections::CENTRE_TOL_M,
+            graph_decode_tol: super::graph_stages::DECODE_TOL,
+            graph_mean_ulps_float32_runtime: super::graph_stages::FLOAT32_RUNTIME_MEAN_ULPS,
         }
     }
 }
@@ -123,6 +135,34 @@ fn detections_cell(d: &DetectionsReport) -> String {
     )
 }
 
+fn graph_stages_line(g: &super::graph_stages::StagesReport) -> String {
+    let mut parts = vec![format!("graph stages {}", verdict(g.ok))];
+    if let Some(v) = &g.voxels {
+        let tolerated = if v.tolerated > 0 {
+            format!(
+                ", {} mean-reflectance value(s) within the float32 allowance",
+                v.tolerated
+            )
+        } else {
+            String::new()
+        };
+        parts.push(format!("voxelizer {}{tolerated}", voxel_cell(v)));
+    }
+    if let Some(d) = &g.decode {
+        parts.push(format!(
+            "decoder {} {} rows, scores {}, boxes max|Δ| {:.1e}",
+            verdict(d.ok),
+            d.rows,
+            if d.scores_equal { "equal" } else { "differ" },
+            d.max_box_diff
+        ));
+    }
+    if let Some(e) = &g.error {
+        parts.push(e.clone());
+    }
+    parts.join("; ")
+}
+
 impl VerifyReport {
     pub fn to_table(&self) -> String {
         let mut s = String::new();
@@ -165,6 +205,9 @@ impl VerifyReport {
             if let Some(e) = &f.error {
                 let _ = writeln!(s, "{:<12}   {e}", "");
             }
+            if let Some(g) = &f.graph_stages {
+                let _ = writeln!(s, "{:<12}   {}", "", graph_stages_line(g));
+            }
             for d in f.voxels.iter().flat_map(|v| &v.first_differences) {
                 let _ = writeln!(
                     s,
@@ -179,6 +222,13 @@ impl VerifyReport {
             "tolerances: voxels {}; maps |Δ| ≤ {:.0e} + {:.0e} × max|ref|; boxes matched at IoU ≥ {}, score Δ ≤ {:.1e}, centre Δ ≤ {} m",
             t.voxels, t.map_atol, t.map_rtol, t.match_iou, t.score_tol, t.centre_tol_m
         );
+        if self.frames.iter().any(|f| f.graph_stages.is_some()) {
+            let _ = writeln!(
+                s,
+                "graph stages: the voxelizer bit-exact (mean reflectance within {} ulp where the runtime lacks float64), decoded boxes within {:.0e} of the runtime's decoder on the same maps",
+                t.graph_mean_ulps_float32_runtime, t.graph_decode_tol
+            );
+        }
         let failed: Vec<String> = self
             .frames
             .iter()

@@ -1,0 +1,1 @@
+../../../../tools/pixor_runtimes/__init__.py

@@ -1,0 +1,1 @@
+../../../tools/run_model.py

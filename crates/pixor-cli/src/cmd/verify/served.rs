@@ -1,0 +1,190 @@
+//! A model run by a runtime the binary does not link, through its Python package:
+//! `tools/run_model.py` and the adapters of `tools/pixor_runtimes` (carried in the
+//! binary), one long-lived process per model, requests and replies as JSON lines.
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+use anyhow::{bail, Context};
+use ndarray::ArrayD;
+use ndarray_npy::{ReadNpyExt, WriteNpyExt};
+use serde::Deserialize;
+
+const SERVER: &str = include_str!("../../../assets/run_model.py");
+const ADAPTERS: [(&str, &str); 3] = [
+    (
+        "__init__.py",
+        include_str!("../../../assets/pixor_runtimes/__init__.py"),
+    ),
+    (
+        "onnxruntime.py",
+        include_str!("../../../assets/pixor_runtimes/onnxruntime.py"),
+    ),
+    (
+        "openvino.py",
+        include_str!("../../../assets/pixor_runtimes/openvino.py"),
+    ),
+];
+
+#[derive(Deserialize)]
+struct Hello {
+    inputs: Vec<String>,
+    #[allow(dead_code)]
+    outputs: Vec<String>,
+}
+
+#[derive(Deserialize)]
+struct Reply {
+    #[serde(default)]
+    error: Option<String>,
+}
+
+/// One model compiled by one runtime in a Python process.
+pub struct ModelServer {
+    runtime: &'static str,
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    dir: tempfile::TempDir,
+    inputs: Vec<String>,
+}
+
+impl ModelServer {
+    /// Starts `runtime` on `model` (bytes), with the inner tensors `expose` added to its
+    /// outputs. Fails with the runtime's own reason when it cannot load the model or
+    /// when Python lacks its package.
+    pub fn start(
+        python: &Path,
+        runtime: &'static str,
+        model: &[u8],
+        expose: &[&str],
+        threads: u16,
+    ) -> anyhow::Result<Self> {
+        let dir =
+            tempfile::tempdir().context("creating a scratch folder for the reference runtime")?;
+        let adapters = dir.path().join("pixor_runtimes");
+        std::fs::create_dir(&adapters).context("writing the runtime adapters")?;
+        for (name, text) in ADAPTERS {
+            std::fs::write(adapters.join(name), text).context("writing the runtime adapters")?;
+        }
+        std::fs::write(dir.path().join("run_model.py"), SERVER).context("writing run_model.py")?;
+        let log_path = dir.path().join("stderr.log");
+        let log =
+            std::fs::File::create(&log_path).context("creating the reference runtime's log")?;
+        let model_path = dir.path().join("model.onnx");
+        std::fs::write(&model_path, model)
+            .context("writing the model for the reference runtime")?;
+        let mut child = Command::new(python)
+            .arg(dir.path().join("run_model.py"))
+            .args(["--runtime", runtime, "--model"])
+            .arg(&model_path)
+            .arg("--expose")
+            .arg(expose.join(","))
+            .arg("--threads")
+            .arg(threads.to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(log)
+            .spawn()
+            .with_context(|| {
+                format!(
+                    "{}: cannot start Python for {runtime} (pass --python)",
+                    python.display()
+                )
+            })?;
+        let stdin = child.stdin.take().expect("piped");
+        let mut stdout = BufReader::new(child.stdout.take().expect("piped"));
+        let mut line = String::new();
+        stdout
+            .read_line(&mut line)
+            .with_context(|| format!("reading {runtime}'s first reply"))?;
+        if let Ok(Reply { error: Some(e) }) = serde_json::from_str::<Reply>(&line) {
+            bail!("{e}");
+        }
+        let hello: Hello = serde_json::from_str(&line).map_err(|_| {
+            let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+            let reason = log
+                .lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or("no reply");
+            anyhow::anyhow!(
+                "{runtime} did not start: {} (on {}; pip install -r tools/requirements.txt)",
+                reason.trim(),
+                python.display()
+            )
+        })?;
+        Ok(ModelServer {
+            runtime,
+            child,
+            stdin,
+            stdout,
+            dir,
+            inputs: hello.inputs,
+        })
+    }
+
+    /// The graph's input names.
+    pub fn inputs(&self) -> &[String] {
+        &self.inputs
+    }
+
+    /// Runs the model on `feeds` and returns every output (exposed ones included) by name.
+    pub fn run(
+        &mut self,
+        feeds: &[(&str, ArrayD<f32>)],
+    ) -> anyhow::Result<HashMap<String, ArrayD<f32>>> {
+        let out = self.dir.path().join("out");
+        std::fs::create_dir_all(&out).context("creating the runtime's output folder")?;
+        let mut inputs = serde_json::Map::new();
+        for (name, array) in feeds {
+            let path = self.dir.path().join(format!("{name}.in.npy"));
+            let file = std::fs::File::create(&path).with_context(|| path.display().to_string())?;
+            array
+                .write_npy(std::io::BufWriter::new(file))
+                .with_context(|| path.display().to_string())?;
+            inputs.insert(name.to_string(), path.display().to_string().into());
+        }
+        let request = serde_json::json!({ "inputs": inputs, "out": out.display().to_string() });
+        writeln!(self.stdin, "{request}")
+            .and_then(|_| self.stdin.flush())
+            .with_context(|| format!("{} stopped", self.runtime))?;
+        let mut line = String::new();
+        self.stdout
+            .read_line(&mut line)
+            .with_context(|| format!("reading {}'s reply", self.runtime))?;
+        match serde_json::from_str::<Reply>(&line) {
+            Ok(Reply { error: None }) => {}
+            Ok(Reply { error: Some(e) }) => bail!("{e}"),
+            Err(_) => bail!("{} stopped without a reply", self.runtime),
+        }
+        let mut outputs = HashMap::new();
+        for entry in std::fs::read_dir(&out).context("reading the runtime's outputs")? {
+            let path: PathBuf = entry?.path();
+            let Some(name) = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.strip_suffix(".npy"))
+            else {
+                continue;
+            };
+            let name = name.to_string();
+            let file = std::fs::File::open(&path).with_context(|| path.display().to_string())?;
+            let array =
+                ArrayD::<f32>::read_npy(file).with_context(|| path.display().to_string())?;
+            std::fs::remove_file(&path).ok();
+            outputs.insert(name, array);
+        }
+        Ok(outputs)
+    }
+}
+
+impl Drop for ModelServer {
+    fn drop(&mut self) {
+        // Closing stdin ends the server's loop; wait so no process outlives the command.
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -1,0 +1,64 @@
+#!/usr/bin/env python3
+"""Serves one ONNX model in one runtime (a tools/pixor_runtimes adapter) to another
+process, over stdin and stdout, one JSON object per line: `pixor verify --reference`
+runs the network in runtimes it does not link.
+
+On start it prints {"inputs": [...], "outputs": [...]} (the graph's names, after
+--expose). Then for each request line {"inputs": {NAME: "in.npy", ...}, "out": "DIR"}
+it runs the model, writes each output to DIR/NAME.npy and prints {"ok": true}, or
+{"error": "one line"}; it exits at the end of stdin.
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pixor_runtimes  # noqa: E402
+
+
+def reply(value):
+    sys.stdout.write(json.dumps(value) + "\n")
+    sys.stdout.flush()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runtime", required=True, choices=pixor_runtimes.RUNTIMES)
+    parser.add_argument("--model", required=True, type=Path)
+    parser.add_argument("--expose", default="", help="comma-separated inner tensors to add to the outputs")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    try:
+        import onnx
+
+        model = args.model.read_bytes()
+        names = [n for n in args.expose.split(",") if n]
+        model = pixor_runtimes.expose(model, names)
+        graph = onnx.load_from_string(model).graph
+        initializers = {t.name for t in graph.initializer}
+        inputs = [i.name for i in graph.input if i.name not in initializers]
+        run = pixor_runtimes.adapter(args.runtime).open_model(model, args.threads)
+    except Exception as e:  # every runtime raises its own types
+        reply({"error": f"{args.runtime} cannot load it: {' '.join(str(e).split())}"})
+        return 1
+    reply({"inputs": inputs, "outputs": [o.name for o in graph.output]})
+    for line in sys.stdin:
+        try:
+            request = json.loads(line)
+            feeds = {name: np.load(path) for name, path in request["inputs"].items()}
+            outputs = run(feeds)
+            out = Path(request["out"])
+            for name, value in outputs.items():
+                np.save(out / f"{name}.npy", np.ascontiguousarray(value))
+            reply({"ok": True})
+        except Exception as e:
+            reply({"error": f"{args.runtime}: {' '.join(str(e).split())}"})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
