@@ -27,6 +27,21 @@ def test_export_writes_what_pixor_export_writes(tmp_path, pixor_bin, fold_bn):
     detector.detect_file(SAMPLE)
 
 
+@pytest.mark.parametrize("stages", [["--with-preprocess"], ["--with-decode"], ["--with-preprocess", "--with-decode"]])
+def test_self_contained_exports_are_pixor_exports_and_detect_alike(tmp_path, pixor_bin, stages):
+    plain, ours, theirs = tmp_path / "plain.onnx", tmp_path / "py.onnx", tmp_path / "cli.onnx"
+    pixor.export(TINY, plain, seed=7)
+    flags = {"with_preprocess": "--with-preprocess" in stages, "with_decode": "--with-decode" in stages}
+    pixor.export(TINY, ours, seed=7, **flags)
+    command = [str(pixor_bin), "export", "--config", str(TINY), "--out", str(theirs), "--seed", "7"]
+    subprocess.run(command + stages, check=True, capture_output=True)
+    assert ours.read_bytes() == theirs.read_bytes() != plain.read_bytes()
+    # The runtime takes the network back out: the same boxes as the plain export's.
+    expected = pixor.Detector(plain, score_threshold=0.0).detect_file(SAMPLE)
+    got = pixor.Detector(ours, score_threshold=0.0).detect_file(SAMPLE)
+    assert got.tobytes() == expected.tobytes() and len(got) > 0
+
+
 def test_seeds_give_different_models(tmp_path):
     pixor.export(str(TINY), str(tmp_path / "a.onnx"), seed=1)
     pixor.export(TINY, tmp_path / "b.onnx", seed=2)

@@ -92,9 +92,12 @@ def export(
     weights: Optional[StrPath] = None,
     seed: int = 0,
     fold_bn: bool = False,
+    with_preprocess: bool = False,
+    with_decode: bool = False,
 ) -> dict[str, Any]:
     """Builds the network of an architecture profile and writes it to ``out`` as ONNX
-    with its ``pixor.config``, as ``pixor export`` does; returns a summary (path,
+    with its ``pixor.config``, as ``pixor export`` does (``with_preprocess`` and
+    ``with_decode``: the voxelizer and the decoder inside the graph); returns a summary (path,
     profile, input_shape, parameters, macs, batch_norms_folded). Raises OSError for a
     file that cannot be read or written, ExportError for what the builder refuses."""
 
