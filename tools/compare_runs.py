@@ -6,7 +6,9 @@ bit (the voxelizer is exact on every kernel path), the cls and reg maps within
 `pixor verify`'s tolerance (|ours - ref| <= 1e-5 + 1e-4 * max|ref|), and the boxes
 matched one to one with `pixor verify`'s thresholds (IoU >= 0.99, score within 1.1e-4,
 centre within 1 mm; crates/pixor-verify/src/detections.rs). IoU by shapely, as in
-tools/iou_reference.py. Prints a line per frame; exits 1 if any frame differs.
+tools/iou_reference.py. With --boxes-only, two folders of `<frame>.json` alone (say
+`pixor detect` and another runtime's program): the boxes only. Prints a line per frame;
+exits 1 if any frame differs.
 """
 import argparse
 import json
@@ -38,15 +40,36 @@ def iou(a, b):
     return pa.intersection(pb).area / union if union > 0 else 0.0
 
 
-def compare_frame(frame, ours, ref):
+def compare_frame(frame, ours, ref, boxes_only=False):
+    suffixes = (".json",) if boxes_only else (".bev.npy", ".cls.npy", ".reg.npy", ".json")
     missing = [
         f"{folder / (frame + suffix)}"
         for folder in (ours, ref)
-        for suffix in (".bev.npy", ".cls.npy", ".reg.npy", ".json")
+        for suffix in suffixes
         if not (folder / (frame + suffix)).is_file()
     ]
     if missing:
         return [f"missing {', '.join(missing)}"], {}, 0
+    problems = []
+    worst = {}
+    if not boxes_only:
+        problems, worst = compare_maps(frame, ours, ref)
+    ours_boxes, ref_boxes = boxes(ours / f"{frame}.json"), boxes(ref / f"{frame}.json")
+    unmatched = list(range(len(ref_boxes)))
+    for a in ours_boxes:
+        best = max(unmatched, key=lambda j: iou(a, ref_boxes[j]), default=None)
+        if best is None or iou(a, ref_boxes[best]) < MATCH_IOU:
+            problems.append(f"box {a[:2]} has no match")
+            continue
+        b = ref_boxes[best]
+        unmatched.remove(best)
+        if abs(a[5] - b[5]) > SCORE_TOL or np.hypot(a[0] - b[0], a[1] - b[1]) > CENTRE_TOL_M:
+            problems.append(f"box {a[:2]} off its match {b[:2]}")
+    problems.extend(f"reference box {ref_boxes[j][:2]} has no match" for j in unmatched)
+    return problems, worst, len(ours_boxes)
+
+
+def compare_maps(frame, ours, ref):
     problems = []
     a = np.load(ours / f"{frame}.bev.npy")
     b = np.load(ref / f"{frame}.bev.npy")
@@ -66,32 +89,22 @@ def compare_frame(frame, ours, ref):
         worst[name] = diff
         if diff > MAP_ATOL + MAP_RTOL * float(np.max(np.abs(b))):
             problems.append(f"{name} differs by {diff:.3e}")
-    ours_boxes, ref_boxes = boxes(ours / f"{frame}.json"), boxes(ref / f"{frame}.json")
-    unmatched = list(range(len(ref_boxes)))
-    for a in ours_boxes:
-        best = max(unmatched, key=lambda j: iou(a, ref_boxes[j]), default=None)
-        if best is None or iou(a, ref_boxes[best]) < MATCH_IOU:
-            problems.append(f"box {a[:2]} has no match")
-            continue
-        b = ref_boxes[best]
-        unmatched.remove(best)
-        if abs(a[5] - b[5]) > SCORE_TOL or np.hypot(a[0] - b[0], a[1] - b[1]) > CENTRE_TOL_M:
-            problems.append(f"box {a[:2]} off its match {b[:2]}")
-    problems.extend(f"reference box {ref_boxes[j][:2]} has no match" for j in unmatched)
-    return problems, worst, len(ours_boxes)
+    return problems, worst
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ours", type=Path, help="folder with <frame>.{bev,cls,reg}.npy and <frame>.json")
     ap.add_argument("reference", type=Path)
+    ap.add_argument("--boxes-only", action="store_true", help="compare <frame>.json files alone")
     args = ap.parse_args()
-    frames = sorted(p.name[: -len(".bev.npy")] for p in args.reference.glob("*.bev.npy"))
+    suffix = ".json" if args.boxes_only else ".bev.npy"
+    frames = sorted(p.name[: -len(suffix)] for p in args.reference.glob(f"*{suffix}"))
     if not frames:
         sys.exit(f"{args.reference}: no dumped frames")
     failed = 0
     for frame in frames:
-        problems, worst, count = compare_frame(frame, args.ours, args.reference)
+        problems, worst, count = compare_frame(frame, args.ours, args.reference, args.boxes_only)
         maps = ", ".join(f"max |d{k}| {v:.2e}" for k, v in worst.items())
         verdict = "ok" if not problems else "FAIL: " + "; ".join(problems)
         print(f"{frame}: {count} box(es), {maps}: {verdict}")

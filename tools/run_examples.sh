@@ -36,3 +36,11 @@ fi
 grep -q "truncated.bin: 100 bytes is not a whole number" "$out/c_bad.err"
 grep -q "^tests/data/sample.bin " "$out/c_bad.txt"
 echo "C example: boxes equal to pixor detect's (shared and static library); a bad sweep reported, the batch went on"
+
+# The README's Python example: a self-contained export in onnxruntime, NMS by shapely,
+# no pixor code; its boxes must match `pixor detect`'s within pixor verify's tolerances.
+target/debug/pixor export --from-model models/pixor-sim.onnx --with-preprocess --with-decode \
+    --out "$out/self_contained.onnx" 2> /dev/null
+.venv/bin/python examples/python/self_contained.py "$out/self_contained.onnx" "$out/py" "${frames[@]}" > /dev/null
+.venv/bin/python tools/compare_runs.py --boxes-only "$out/py" "$out/cli"
+echo "Python example: a self-contained export's boxes match pixor detect's"
