@@ -5,7 +5,9 @@
 //! seeded parameters; [`weights`] imports and exports those parameters as safetensors
 //! under PyTorch's state-dict names; [`fold_bn`] is the optional BatchNorm-folding
 //! pass; [`onnx_write`] serializes graph and [`DetectorConfig`] as a standard ONNX
-//! model that the runtime, or any other runtime, loads with nothing else.
+//! model that the runtime, or any other runtime, loads with nothing else;
+//! [`stages`] adds the voxelizer and the decoder to that graph in standard operators
+//! (a self-contained export: points in, decoded boxes out).
 //! [`onnx_read`] and [`inspect`] read such a model back for reports.
 //!
 //! Nothing here runs a network: tract appears only for its ONNX protobuf types.
