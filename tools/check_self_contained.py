@@ -8,9 +8,10 @@ file, with its inner BEV tensor and its `cls`/`reg` maps exposed, and:
 
 * bev: equal bit for bit to tools/voxelize_reference.py, and, with --dump DIR, to the
   runtime's own voxelizer (`<frame>.bev.npy` of `pixor detect --dump DIR`). A runtime
-  without float64 (OpenVINO's CPU plugin) computes the reflectance sums in float32:
-  there the mean-reflectance channel is held to MEAN_ULPS_FLOAT32_RUNTIME units in the
-  last place, the occupancy channels still bit for bit.
+  without float64 (its adapter's FLOAT64 = False: OpenVINO's CPU plugin) computes the
+  reflectance sums in float32: there the mean-reflectance channel is held to
+  MEAN_ULPS_FLOAT32_RUNTIME units in the last place, the occupancy channels still bit
+  for bit.
 * scores, boxes: equal to a float64 numpy decoder applied to the same run's maps
   (scores bit for bit, boxes within DECODE_TOL metres / radians), and, with
   --candidates DIR, the rows above the model's score threshold equal to the runtime's
@@ -38,7 +39,6 @@ DECODE_TOL = 1e-5
 DECODER_AGREEMENT = 1e-9
 # Mean reflectance in a runtime without float64: sums in float32, then the division.
 MEAN_ULPS_FLOAT32_RUNTIME = 32
-FLOAT32_ONLY = {"openvino"}
 
 
 def decode_reference(config, cls, reg, k):
@@ -86,7 +86,7 @@ def ulps(a, b):
     return int(np.abs(ia - ib).max()) if a.size else 0
 
 
-def check_bev(runtime, bev, expected):
+def check_bev(float64, bev, expected):
     """(problems, note) comparing a graph's BEV tensor with the expected one."""
     if bev.shape != expected.shape:
         return [f"bev shape {bev.shape}, expected {expected.shape}"], ""
@@ -99,7 +99,7 @@ def check_bev(runtime, bev, expected):
     if mean_diff:
         worst = ulps(bev[:, -1], expected[:, -1])
         note = f"mean reflectance: {mean_diff} value(s) within {worst} ulp"
-        if runtime not in FLOAT32_ONLY or worst > MEAN_ULPS_FLOAT32_RUNTIME:
+        if float64 or worst > MEAN_ULPS_FLOAT32_RUNTIME:
             problems.append(f"{mean_diff} mean-reflectance value(s) differ, by up to {worst} ulp")
     return problems, note
 
@@ -107,12 +107,15 @@ def check_bev(runtime, bev, expected):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", action="append", required=True, help="a self-contained export (repeatable)")
-    parser.add_argument("--runtime", action="append", required=True, choices=pixor_runtimes.RUNTIMES)
+    parser.add_argument("--runtime", action="append", required=True, help="an adapter's name (repeatable)")
+    parser.add_argument("--adapters", type=Path, help="a folder of further adapters, <runtime>.py each")
     parser.add_argument("--dump", type=Path, action="append", default=[], help="pixor detect --dump folder, one per --model, '-' for none")
     parser.add_argument("--candidates", type=Path, action="append", default=[], help="pixor detect --backend ort --dump folder, one per --model, '-' for none")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("bins", nargs="+", type=Path)
     args = parser.parse_args()
+    if args.adapters is not None:
+        pixor_runtimes.add_adapters(args.adapters)
     for flag, dirs in (("--dump", args.dump), ("--candidates", args.candidates)):
         if dirs and len(dirs) != len(args.model):
             parser.error(f"{flag} must be given once per --model")
@@ -130,18 +133,20 @@ def main():
         dump = args.dump[m] if args.dump and str(args.dump[m]) != "-" else None
         candidates = args.candidates[m] if args.candidates and str(args.candidates[m]) != "-" else None
         for runtime in args.runtime:
-            run = pixor_runtimes.adapter(runtime).open_model(exposed, args.threads)
+            module = pixor_runtimes.adapter(runtime)
+            float64 = pixor_runtimes.computes_float64(module)
+            run = module.open_model(exposed, args.threads)
             for path in args.bins:
                 frame = path.stem
                 points = voxelize_reference.read_bin(path)
                 out = run({"points": points})
                 expected, _ = grid.voxelize(points)
-                problems, note = check_bev(runtime, out["bev"], expected)
+                problems, note = check_bev(float64, out["bev"], expected)
                 if dump is not None:
                     ours = np.load(dump / f"{frame}.bev.npy")
                     if ours.tobytes() != expected.tobytes():
                         problems.append("the runtime's voxelizer differs from voxelize_reference.py")
-                    if runtime not in FLOAT32_ONLY and out["bev"].tobytes() != ours.tobytes():
+                    if float64 and out["bev"].tobytes() != ours.tobytes():
                         problems.append("bev differs from the runtime's voxelizer")
                 ref_scores, ref_boxes = decode_reference(config, out["cls"], out["reg"], k)
                 if out["scores"].shape != (k,) or out["boxes"].shape != (k, 5):

@@ -4,6 +4,8 @@ tensors in float32 (tools/check_self_contained.py measures what that changes).""
 
 import openvino
 
+FLOAT64 = False
+
 
 def open_model(model, threads):
     core = openvino.Core()

@@ -70,14 +70,14 @@ fn yaw_gap(a: f64, b: f64) -> f64 {
 }
 
 impl GraphStages {
-    /// Serves `model` (a self-contained export holding `stages`) in `runtime`.
+    /// Serves `model` (a self-contained export holding `stages`) in `runtime` (an
+    /// adapter's name, see [`ModelServer::start`]).
     pub fn start(
         python: &Path,
-        runtime: &'static str,
+        (runtime, adapters): (&str, Option<&Path>),
         model: &[u8],
         stages: Stages,
         config: &DetectorConfig,
-        mean_ulps: u32,
         threads: u16,
     ) -> anyhow::Result<Self> {
         // The network's input keeps its name inside the graph: the plain export's.
@@ -96,7 +96,12 @@ impl GraphStages {
         if stages.decode {
             expose.extend(["cls", "reg"]);
         }
-        let server = ModelServer::start(python, runtime, model, &expose, threads)?;
+        let server = ModelServer::start(python, runtime, adapters, model, &expose, threads)?;
+        let mean_ulps = if server.computes_float64() {
+            0
+        } else {
+            FLOAT32_RUNTIME_MEAN_ULPS
+        };
         Ok(GraphStages {
             server,
             stages,

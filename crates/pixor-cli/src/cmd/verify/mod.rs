@@ -4,7 +4,8 @@
 //! against the reference runtime's on the same tensor, and the final boxes of both
 //! pipelines against each other ([`pixor_verify`] holds the checks and their tolerances).
 //! The reference is onnxruntime, linked at run time (a second whole pipeline), or a
-//! runtime served from its Python package ([`served`]: OpenVINO), which runs the network
+//! runtime served from its Python package ([`served`]: OpenVINO, or any runtime with an
+//! adapter), which runs the network
 //! on tract's own tensor, its maps decoded as the runtime decodes. A self-contained
 //! export's stages are also run whole in the reference runtime ([`graph_stages`]).
 
@@ -29,31 +30,19 @@ use reference::VoxelReference;
 use report::{FrameReport, NetworkReport, Stage, Tolerances, VerifyReport};
 use served::ModelServer;
 
-/// The runtime tract is held to.
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ReferenceName {
-    /// onnxruntime, linked at run time (--ort-lib or $ORT_DYLIB_PATH).
-    Onnxruntime,
-    /// OpenVINO's CPU plugin, from the Python's `openvino` package.
-    Openvino,
-}
+/// The reference linked from Rust; every other name is a Python adapter's.
+const LINKED_REFERENCE: &str = "onnxruntime";
 
-impl ReferenceName {
-    fn name(self) -> &'static str {
-        match self {
-            ReferenceName::Onnxruntime => "onnxruntime",
-            ReferenceName::Openvino => "openvino",
-        }
-    }
-
-    /// Units in the last place the mean-reflectance channel of a graph's own voxelizer
-    /// may be off by: OpenVINO's CPU plugin computes float64 tensors in float32, so the
-    /// contract's float64 sums are float32 sums there.
-    fn mean_reflectance_ulps(self) -> u32 {
-        match self {
-            ReferenceName::Onnxruntime => 0,
-            ReferenceName::Openvino => graph_stages::FLOAT32_RUNTIME_MEAN_ULPS,
-        }
+fn adapter_name(value: &str) -> Result<String, String> {
+    let ok = !value.is_empty()
+        && value.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !value.starts_with(|c: char| c.is_ascii_digit());
+    if ok {
+        Ok(value.to_string())
+    } else {
+        Err(format!(
+            "{value:?} is not a runtime adapter's name (a Python identifier)"
+        ))
     }
 }
 
@@ -65,9 +54,14 @@ pub struct VerifyArgs {
     /// Velodyne `.bin` files, or folders of them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// The runtime to hold tract to.
-    #[arg(long, value_enum, default_value = "onnxruntime")]
-    reference: ReferenceName,
+    /// The runtime to hold tract to: onnxruntime (linked, --ort-lib), or a runtime served
+    /// from --python by its adapter in tools/pixor_runtimes (openvino) or in --adapters.
+    #[arg(long, default_value = LINKED_REFERENCE, value_parser = adapter_name)]
+    reference: String,
+    /// A folder of further runtime adapters, `<runtime>.py` each (tools/pixor_runtimes
+    /// says what one defines).
+    #[arg(long, value_name = "DIR")]
+    adapters: Option<PathBuf>,
     #[command(flatten)]
     ort: OrtArgs,
     #[command(flatten)]
@@ -182,7 +176,7 @@ impl ReferenceNetwork {
 struct Pipelines {
     tract: Detector,
     reference: ReferenceNetwork,
-    reference_name: ReferenceName,
+    reference_name: String,
     graph_stages: Option<GraphStages>,
     voxels: VoxelReference,
     fault: Option<Stage>,
@@ -246,7 +240,7 @@ impl Pipelines {
         let theirs = match reference.run(&points, &ours_bev, tract) {
             Ok(r) => r,
             Err(e) => {
-                report.error = Some(format!("network: {}: {e:#}", reference_name.name()));
+                report.error = Some(format!("network: {reference_name}: {e:#}"));
                 report.failed_stages.push(Stage::Network);
                 return report;
             }
@@ -391,7 +385,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     };
     let model = args.model.as_deref();
     // A missing onnxruntime library is the first thing to say.
-    let ort_backend = (args.reference == ReferenceName::Onnxruntime)
+    let ort_backend = (args.reference == LINKED_REFERENCE)
         .then(|| args.ort.backend())
         .transpose()?;
     let tract = crate::default_model::load_detector(model, &options(Backend::Tract))?;
@@ -413,8 +407,15 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
             &options(backend),
         )?)),
         None => {
-            let server = ModelServer::start(&python, "openvino", &network, &[], args.threads)
-                .with_context(|| format!("{name}: the reference runtime"))?;
+            let server = ModelServer::start(
+                &python,
+                &args.reference,
+                args.adapters.as_deref(),
+                &network,
+                &[],
+                args.threads,
+            )
+            .with_context(|| format!("{name}: the reference runtime"))?;
             let [input] = server.inputs() else {
                 anyhow::bail!(
                     "{name}: the network has {} inputs, expected one",
@@ -434,20 +435,19 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
         Some(
             GraphStages::start(
                 &python,
-                args.reference.name(),
+                (&args.reference, args.adapters.as_deref()),
                 &bytes,
                 stages,
                 tract.config(),
-                args.reference.mean_reflectance_ulps(),
                 args.threads,
             )
-            .with_context(|| format!("{name}: its stages in {}", args.reference.name()))?,
+            .with_context(|| format!("{name}: its stages in {}", args.reference))?,
         )
     };
     let mut pipelines = Pipelines {
         tract,
         reference,
-        reference_name: args.reference,
+        reference_name: args.reference.clone(),
         graph_stages,
         voxels,
         fault: args.inject_fault,
@@ -470,7 +470,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
     let report = VerifyReport {
         model: crate::default_model::display_name(model),
         ours,
-        reference_runtime: args.reference.name(),
+        reference_runtime: args.reference.clone(),
         voxel_reference,
         tolerances: Tolerances::default(),
         frames,

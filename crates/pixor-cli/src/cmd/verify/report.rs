@@ -86,7 +86,7 @@ impl Default for Tolerances {
 pub struct VerifyReport {
     pub model: String,
     pub ours: String,
-    pub reference_runtime: &'static str,
+    pub reference_runtime: String,
     pub voxel_reference: String,
     pub tolerances: Tolerances,
     pub frames: Vec<FrameReport>,

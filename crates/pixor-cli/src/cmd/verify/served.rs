@@ -31,8 +31,7 @@ const ADAPTERS: [(&str, &str); 3] = [
 #[derive(Deserialize)]
 struct Hello {
     inputs: Vec<String>,
-    #[allow(dead_code)]
-    outputs: Vec<String>,
+    float64: bool,
 }
 
 #[derive(Deserialize)]
@@ -43,7 +42,8 @@ struct Reply {
 
 /// One model compiled by one runtime in a Python process.
 pub struct ModelServer {
-    runtime: &'static str,
+    runtime: String,
+    float64: bool,
     child: Child,
     stdin: ChildStdin,
     stdout: BufReader<ChildStdout>,
@@ -52,22 +52,24 @@ pub struct ModelServer {
 }
 
 impl ModelServer {
-    /// Starts `runtime` on `model` (bytes), with the inner tensors `expose` added to its
-    /// outputs. Fails with the runtime's own reason when it cannot load the model or
-    /// when Python lacks its package.
+    /// Starts `runtime` (an adapter's name: a bundled one, or one in `adapters`) on
+    /// `model` (bytes), with the inner tensors `expose` added to its outputs. Fails with
+    /// the runtime's own reason when it cannot load the model or when Python lacks its
+    /// package.
     pub fn start(
         python: &Path,
-        runtime: &'static str,
+        runtime: &str,
+        adapters: Option<&Path>,
         model: &[u8],
         expose: &[&str],
         threads: u16,
     ) -> anyhow::Result<Self> {
         let dir =
             tempfile::tempdir().context("creating a scratch folder for the reference runtime")?;
-        let adapters = dir.path().join("pixor_runtimes");
-        std::fs::create_dir(&adapters).context("writing the runtime adapters")?;
+        let bundled = dir.path().join("pixor_runtimes");
+        std::fs::create_dir(&bundled).context("writing the runtime adapters")?;
         for (name, text) in ADAPTERS {
-            std::fs::write(adapters.join(name), text).context("writing the runtime adapters")?;
+            std::fs::write(bundled.join(name), text).context("writing the runtime adapters")?;
         }
         std::fs::write(dir.path().join("run_model.py"), SERVER).context("writing run_model.py")?;
         let log_path = dir.path().join("stderr.log");
@@ -76,8 +78,16 @@ impl ModelServer {
         let model_path = dir.path().join("model.onnx");
         std::fs::write(&model_path, model)
             .context("writing the model for the reference runtime")?;
-        let mut child = Command::new(python)
-            .arg(dir.path().join("run_model.py"))
+        let mut command = Command::new(python);
+        if let Some(folder) = adapters {
+            command
+                .arg(dir.path().join("run_model.py"))
+                .arg("--adapters")
+                .arg(folder);
+        } else {
+            command.arg(dir.path().join("run_model.py"));
+        }
+        let mut child = command
             .args(["--runtime", runtime, "--model"])
             .arg(&model_path)
             .arg("--expose")
@@ -117,7 +127,8 @@ impl ModelServer {
             )
         })?;
         Ok(ModelServer {
-            runtime,
+            runtime: runtime.to_string(),
+            float64: hello.float64,
             child,
             stdin,
             stdout,
@@ -129,6 +140,11 @@ impl ModelServer {
     /// The graph's input names.
     pub fn inputs(&self) -> &[String] {
         &self.inputs
+    }
+
+    /// Whether the runtime computes float64 tensors as such (its adapter's `FLOAT64`).
+    pub fn computes_float64(&self) -> bool {
+        self.float64
     }
 
     /// Runs the model on `feeds` and returns every output (exposed ones included) by name.
