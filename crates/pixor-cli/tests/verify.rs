@@ -231,6 +231,36 @@ fn a_missing_onnxruntime_library_is_one_clear_error() {
         message.contains("/nonexistent/libonnxruntime.so") && message.trim().lines().count() == 1,
         "{message}"
     );
+    for (flag, expected) in [
+        (None, "--openvino-lib"),
+        (
+            Some("/nonexistent/libopenvino_c.so"),
+            "/nonexistent/libopenvino_c.so",
+        ),
+    ] {
+        let mut args: Vec<&OsStr> = vec![
+            "detect".as_ref(),
+            "--backend".as_ref(),
+            "openvino".as_ref(),
+            "--model".as_ref(),
+            golden.as_os_str(),
+            frame.as_os_str(),
+        ];
+        if let Some(path) = flag {
+            args.extend([OsStr::new("--openvino-lib"), OsStr::new(path)]);
+        }
+        let o = Command::new(env!("CARGO_BIN_EXE_pixor"))
+            .args(&args)
+            .env_remove("PIXOR_OPENVINO_LIB")
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let message = stderr(&o);
+        assert!(
+            message.contains(expected) && message.trim().lines().count() == 1,
+            "{message}"
+        );
+    }
 }
 
 fn read_boxes(path: &Path) -> Vec<ScoredBox> {
@@ -243,33 +273,39 @@ fn read_boxes(path: &Path) -> Vec<ScoredBox> {
 }
 
 #[test]
-fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
+fn detect_gives_the_same_boxes_on_tract_onnxruntime_and_openvino() {
     let Some((_, ort)) = environment() else {
         return;
     };
+    let openvino = pixor_testkit::openvino_library();
     let dir = tempfile::tempdir().unwrap();
     let model = export(&model_profile("pixor-ph-kitti"), dir.path());
     let input = pixor_testkit::kitti_dir().join("velodyne");
     let mut outputs = Vec::new();
-    for backend in ["tract", "ort"] {
+    let backends = ["tract", "ort", "openvino"];
+    for backend in backends
+        .iter()
+        .filter(|b| **b != "openvino" || openvino.is_some())
+    {
         let out = dir.path().join(backend);
-        let o = pixor(
-            &[
-                OsStr::new("detect"),
-                "--backend".as_ref(),
-                backend.as_ref(),
-                "--model".as_ref(),
-                model.as_os_str(),
-                "--out".as_ref(),
-                out.as_os_str(),
-                "--score-threshold".as_ref(),
-                ALL_CELLS.as_ref(),
-                "--threads".as_ref(),
-                "2".as_ref(),
-                input.as_os_str(),
-            ],
-            Some(&ort),
-        );
+        let mut args: Vec<&OsStr> = vec![
+            "detect".as_ref(),
+            "--backend".as_ref(),
+            backend.as_ref(),
+            "--model".as_ref(),
+            model.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--score-threshold".as_ref(),
+            ALL_CELLS.as_ref(),
+            "--threads".as_ref(),
+            "2".as_ref(),
+            input.as_os_str(),
+        ];
+        if let Some(lib) = &openvino {
+            args.extend(["--openvino-lib".as_ref(), lib.as_os_str()]);
+        }
+        let o = pixor(&args, Some(&ort));
         assert!(o.status.success(), "{backend}: {}", stderr(&o));
         outputs.push(out);
     }
@@ -280,35 +316,37 @@ fn detect_gives_the_same_boxes_on_tract_and_onnxruntime() {
         .filter(|p| p.parent().unwrap().ends_with("velodyne"))
     {
         let name = format!("{}.json", bin.file_stem().unwrap().to_string_lossy());
-        let (a, b) = (
-            read_boxes(&outputs[0].join(&name)),
-            read_boxes(&outputs[1].join(&name)),
-        );
-        assert!(!a.is_empty());
-        let all: Vec<ScoredBox> = a.iter().chain(&b).copied().collect();
-        let decisions = Decisions {
-            score_threshold: 0.0,
-            nms_iou: 0.1,
-            pre_nms_top_k: all.len(),
-        };
-        let r = compare_detections(
-            BoxSets {
-                kept: &a,
-                candidates: &all,
-            },
-            BoxSets {
-                kept: &b,
-                candidates: &all,
-            },
-            &decisions,
-        );
-        assert!(r.ok, "{name}: {r:?}");
-        assert!(
-            r.matched * 10 >= a.len() * 9,
-            "{name}: most boxes match one to one: {} of {}",
-            r.matched,
-            a.len()
-        );
+        for other in &outputs[1..] {
+            let (a, b) = (
+                read_boxes(&outputs[0].join(&name)),
+                read_boxes(&other.join(&name)),
+            );
+            assert!(!a.is_empty());
+            let all: Vec<ScoredBox> = a.iter().chain(&b).copied().collect();
+            let decisions = Decisions {
+                score_threshold: 0.0,
+                nms_iou: 0.1,
+                pre_nms_top_k: all.len(),
+            };
+            let r = compare_detections(
+                BoxSets {
+                    kept: &a,
+                    candidates: &all,
+                },
+                BoxSets {
+                    kept: &b,
+                    candidates: &all,
+                },
+                &decisions,
+            );
+            assert!(r.ok, "{name}: {r:?}");
+            assert!(
+                r.matched * 10 >= a.len() * 9,
+                "{name}: most boxes match one to one: {} of {}",
+                r.matched,
+                a.len()
+            );
+        }
     }
 }
 
@@ -472,5 +510,75 @@ fn verify_runs_a_self_contained_exports_stages_in_either_runtime_and_catches_a_b
     assert_eq!(
         report["frames"][0]["failed_stages"],
         serde_json::json!(["graph-stages"])
+    );
+}
+
+#[test]
+fn a_further_runtime_is_one_adapter_file() {
+    let Some((python, ort)) = environment() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let adapters = dir.path().join("adapters");
+    std::fs::create_dir(&adapters).unwrap();
+    std::fs::write(
+        adapters.join("onnxruntime_unoptimized.py"),
+        r#""""onnxruntime with every graph optimization off: a second configuration."""
+import onnxruntime
+
+
+def open_model(model, threads):
+    options = onnxruntime.SessionOptions()
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_DISABLE_ALL
+    options.intra_op_num_threads = threads
+    session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+    names = [o.name for o in session.get_outputs()]
+    return lambda feeds: dict(zip(names, session.run(names, feeds)))
+"#,
+    )
+    .unwrap();
+    let model = dir.path().join("tiny.onnx");
+    std::fs::copy(golden_tiny(), &model).unwrap();
+    let frame = real_frames().join("000008.bin");
+    let (o, report) = verify(
+        &model,
+        std::slice::from_ref(&frame),
+        &python,
+        &ort,
+        &[
+            "--reference",
+            "onnxruntime_unoptimized",
+            "--adapters",
+            adapters.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        stderr(&o),
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert_eq!(report["reference_runtime"], "onnxruntime_unoptimized");
+    assert_eq!(report["ok"], true);
+
+    let o = pixor(
+        &[
+            OsStr::new("verify"),
+            "--model".as_ref(),
+            model.as_os_str(),
+            "--python".as_ref(),
+            python.as_os_str(),
+            "--reference".as_ref(),
+            "nosuch".as_ref(),
+            frame.as_os_str(),
+        ],
+        None,
+    );
+    assert!(!o.status.success());
+    let message = stderr(&o);
+    assert_eq!(message.trim().lines().count(), 1, "{message}");
+    assert!(
+        message.contains("no adapter for runtime 'nosuch'"),
+        "{message}"
     );
 }

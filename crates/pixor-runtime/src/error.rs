@@ -183,6 +183,12 @@ pub enum ModelErrorKind {
         /// onnxruntime's reason.
         message: String,
     },
+    /// OpenVINO cannot read or compile the model.
+    #[error("openvino cannot load it: {message}")]
+    Openvino {
+        /// OpenVINO's reason.
+        message: String,
+    },
 }
 
 /// Options a detector cannot honour.
@@ -250,6 +256,31 @@ pub enum OptionsError {
         /// The loader's reason.
         reason: String,
     },
+    /// The OpenVINO backend in a build without the `openvino` feature.
+    #[error("this build has no OpenVINO backend (pixor-runtime's cargo feature `openvino`)")]
+    NoOpenvino,
+    /// The named OpenVINO library is not a file.
+    #[error("{}: no such OpenVINO library (the openvino Python wheel ships libopenvino_c.so.* in openvino/libs/)", library.display())]
+    OpenvinoMissing {
+        /// The path given.
+        library: PathBuf,
+    },
+    /// A second, different OpenVINO library in one process.
+    #[error("{}: OpenVINO is already loaded from {} in this process, and only one library can be", requested.display(), loaded.display())]
+    OpenvinoAlreadyLoaded {
+        /// The library asked for now.
+        requested: PathBuf,
+        /// The one loaded first.
+        loaded: PathBuf,
+    },
+    /// The OpenVINO library cannot be loaded, or its CPU device not set up.
+    #[error("{}: {reason}", library.display())]
+    OpenvinoLoad {
+        /// The library.
+        library: PathBuf,
+        /// The loader's reason.
+        reason: String,
+    },
 }
 
 fn names(kernels: &[Kernels]) -> String {
@@ -273,6 +304,14 @@ pub enum NetworkError {
         /// What was being done.
         step: String,
         /// onnxruntime's reason.
+        message: String,
+    },
+    /// OpenVINO failed at one step of a run.
+    #[error("network: openvino: {step}: {message}")]
+    Openvino {
+        /// What was being done.
+        step: String,
+        /// OpenVINO's reason.
         message: String,
     },
     /// An output has the wrong number of values.

@@ -204,6 +204,46 @@ pub fn ort_library() -> Option<PathBuf> {
     found
 }
 
+/// OpenVINO's C API library for the `openvino` backend's tests: `PIXOR_OPENVINO_LIB`, else
+/// the one the venv's openvino wheel ships. `None` (with a note) when absent and not
+/// required; a panic when required.
+pub fn openvino_library() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("PIXOR_OPENVINO_LIB").filter(|p| !p.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    let lib = workspace_root().join(".venv/lib");
+    let found = std::fs::read_dir(&lib)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .find_map(|python| {
+            let libs = python.path().join("site-packages/openvino/libs");
+            let mut found: Vec<PathBuf> = std::fs::read_dir(libs)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("libopenvino_c.so"))
+                })
+                .collect();
+            found.sort();
+            found.pop()
+        });
+    if found.is_none() {
+        skip(
+            &current_test(),
+            Missing::Python,
+            &format!(
+                "no libopenvino_c.so under {} (run .ci/run or set PIXOR_OPENVINO_LIB)",
+                lib.display()
+            ),
+        );
+    }
+    found
+}
+
 /// The running test's name: libtest names each test's thread after it.
 pub fn current_test() -> String {
     std::thread::current()

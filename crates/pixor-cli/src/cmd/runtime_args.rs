@@ -14,6 +14,9 @@ use pixor_runtime::{Backend, Kernels, ORT_LIBRARY_VARIABLE};
 /// The default of `--kernels`.
 pub const KERNELS_VARIABLE: &str = "PIXOR_KERNELS";
 
+/// The default of `--openvino-lib`.
+pub const OPENVINO_LIBRARY_VARIABLE: &str = "PIXOR_OPENVINO_LIB";
+
 /// Variables earlier versions read to steer the kernels, now refused when set so that a
 /// script relying on them learns it at once.
 const RETIRED: [&str; 2] = ["PIXOR_DIRECT_CONV", "PIXOR_VOXELIZE_SIMD"];
@@ -24,14 +27,21 @@ pub enum BackendName {
     Tract,
     /// onnxruntime, loaded from --ort-lib or $ORT_DYLIB_PATH.
     Ort,
+    /// OpenVINO's CPU plugin in float32, loaded from --openvino-lib or $PIXOR_OPENVINO_LIB.
+    Openvino,
 }
 
+/// Where the runtimes loaded at run time are (onnxruntime, OpenVINO).
 #[derive(clap::Args)]
 pub struct OrtArgs {
     /// onnxruntime shared library (the Python wheel's onnxruntime/capi/libonnxruntime.so.*);
     /// default: $ORT_DYLIB_PATH.
     #[arg(long, value_name = "PATH")]
     pub ort_lib: Option<PathBuf>,
+    /// OpenVINO's C API library (the Python wheel's openvino/libs/libopenvino_c.so.*);
+    /// default: $PIXOR_OPENVINO_LIB.
+    #[arg(long, value_name = "PATH")]
+    pub openvino_lib: Option<PathBuf>,
 }
 
 impl OrtArgs {
@@ -49,10 +59,27 @@ impl OrtArgs {
         })
     }
 
+    /// The OpenVINO backend, refused up front when no library is named anywhere.
+    pub fn openvino_backend(&self) -> anyhow::Result<Backend> {
+        let library = self.openvino_lib.clone().or_else(|| {
+            std::env::var_os(OPENVINO_LIBRARY_VARIABLE)
+                .filter(|v| !v.is_empty())
+                .map(PathBuf::from)
+        });
+        match library {
+            Some(library) => Ok(Backend::Openvino { library }),
+            None => bail!(
+                "OpenVINO needs its C API library: pass --openvino-lib PATH or set {OPENVINO_LIBRARY_VARIABLE} \
+                 (pip's openvino ships it as site-packages/openvino/libs/libopenvino_c.so.*)"
+            ),
+        }
+    }
+
     pub fn select(&self, name: BackendName) -> anyhow::Result<Backend> {
         match name {
             BackendName::Tract => Ok(Backend::Tract),
             BackendName::Ort => self.backend(),
+            BackendName::Openvino => self.openvino_backend(),
         }
     }
 }

@@ -1,7 +1,10 @@
-//! Which runtime computes the network: tract always, onnxruntime with the `ort` feature.
+//! Which runtime computes the network: tract always, onnxruntime with the `ort` feature,
+//! OpenVINO with the `openvino` feature.
 
 #[cfg(feature = "ort")]
 pub(crate) mod onnxruntime;
+#[cfg(feature = "openvino")]
+pub(crate) mod openvino;
 pub(crate) mod tract;
 
 use std::path::PathBuf;
@@ -37,14 +40,23 @@ pub enum Backend {
         /// The `libonnxruntime.so` to load (once per process).
         library: Option<PathBuf>,
     },
+    /// OpenVINO's CPU plugin, in float32, from the C API library `library` (the
+    /// `openvino` wheel's `libopenvino_c.so.*`). Needs the crate's `openvino` feature
+    /// (without it, loading is refused with [`crate::OptionsError::NoOpenvino`]); runs
+    /// the graph as exported.
+    Openvino {
+        /// The `libopenvino_c.so` to open (once per process).
+        library: PathBuf,
+    },
 }
 
 impl Backend {
-    /// `tract` or `onnxruntime`.
+    /// `tract`, `onnxruntime` or `openvino`.
     pub fn name(&self) -> &'static str {
         match self {
             Backend::Tract => "tract",
             Backend::Onnxruntime { .. } => "onnxruntime",
+            Backend::Openvino { .. } => "openvino",
         }
     }
 }
@@ -140,6 +152,8 @@ pub(crate) enum Runner {
     },
     #[cfg(feature = "ort")]
     Onnxruntime(onnxruntime::OrtNetwork),
+    #[cfg(feature = "openvino")]
+    Openvino(openvino::OpenvinoNetwork),
 }
 
 impl Runner {
@@ -202,6 +216,24 @@ impl Runner {
                 let _ = (bytes, setup.threads);
                 Err(crate::error::OptionsError::NoOnnxruntime.into())
             }
+            #[cfg(feature = "openvino")]
+            Backend::Openvino { library } => {
+                let input = crate::graph::model::input_name(proto).map_err(model_error)?;
+                let network = openvino::OpenvinoNetwork::new(
+                    bytes,
+                    &input,
+                    config,
+                    setup.threads,
+                    library,
+                    setup.name,
+                )?;
+                Ok(Runner::Openvino(network))
+            }
+            #[cfg(not(feature = "openvino"))]
+            Backend::Openvino { .. } => {
+                let _ = (bytes, setup.threads);
+                Err(crate::error::OptionsError::NoOpenvino.into())
+            }
         }
     }
 
@@ -214,6 +246,8 @@ impl Runner {
             },
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(_) => Derived::default(),
+            #[cfg(feature = "openvino")]
+            Runner::Openvino(_) => Derived::default(),
         }
     }
 
@@ -232,6 +266,11 @@ impl Runner {
             Runner::Tract { network, .. } => network.run(input),
             #[cfg(feature = "ort")]
             Runner::Onnxruntime(network) => {
+                let output = network.run(tract::plain_f32(&input))?;
+                Ok((input, output))
+            }
+            #[cfg(feature = "openvino")]
+            Runner::Openvino(network) => {
                 let output = network.run(tract::plain_f32(&input))?;
                 Ok((input, output))
             }
@@ -257,6 +296,10 @@ impl Runner {
         }
         #[cfg(feature = "ort")]
         if let Runner::Onnxruntime(network) = self {
+            return network.run(input);
+        }
+        #[cfg(feature = "openvino")]
+        if let Runner::Openvino(network) = self {
             return network.run(input);
         }
         let tensor = Tensor::from_shape(&shape, input).map_err(|_| NetworkError::Allocation {
@@ -305,6 +348,13 @@ impl Runner {
             Runner::Onnxruntime(_) => {
                 return Err(NetworkError::Unsupported {
                     backend: "onnxruntime",
+                    what: "profile its nodes",
+                })
+            }
+            #[cfg(feature = "openvino")]
+            Runner::Openvino(_) => {
+                return Err(NetworkError::Unsupported {
+                    backend: "openvino",
                     what: "profile its nodes",
                 })
             }

@@ -74,8 +74,8 @@ fn check_outputs(proto: &pb::ModelProto, config: &DetectorConfig) -> Result<(), 
     Ok(())
 }
 
-/// The static shape the graph declares for its one input.
-fn declared_input_shape(proto: &pb::ModelProto) -> Result<Vec<i64>, ModelErrorKind> {
+/// The graph's one input that is not an initializer.
+fn the_input(proto: &pb::ModelProto) -> Result<&pb::ValueInfoProto, ModelErrorKind> {
     let graph = graph(proto)?;
     let initializers: std::collections::HashSet<&str> =
         graph.initializer.iter().map(|t| t.name.as_str()).collect();
@@ -84,12 +84,23 @@ fn declared_input_shape(proto: &pb::ModelProto) -> Result<Vec<i64>, ModelErrorKi
         .iter()
         .filter(|i| !initializers.contains(i.name.as_str()))
         .collect();
-    let [input] = inputs.as_slice() else {
-        return Err(ModelErrorKind::InputCount {
+    match inputs.as_slice() {
+        [input] => Ok(input),
+        _ => Err(ModelErrorKind::InputCount {
             found: inputs.len(),
-        });
-    };
-    static_dims(input)
+        }),
+    }
+}
+
+/// The name of the graph's one input (a backend that feeds inputs by name needs it).
+#[cfg_attr(not(feature = "openvino"), allow(dead_code))]
+pub(crate) fn input_name(proto: &pb::ModelProto) -> Result<String, ModelErrorKind> {
+    the_input(proto).map(|i| i.name.clone())
+}
+
+/// The static shape the graph declares for its one input.
+fn declared_input_shape(proto: &pb::ModelProto) -> Result<Vec<i64>, ModelErrorKind> {
+    static_dims(the_input(proto)?)
 }
 
 /// A model read and checked: its configuration, its graph (the network alone), and, when
