@@ -10,8 +10,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 target=aarch64-unknown-linux-gnu
-# The NEON path must run there; what x86 lacks there is no news.
-PIXOR_REQUIRE_ISA=neon PIXOR_SKIP_LOG= cargo test -p pixor-runtime --target "$target" --locked --lib
+# The NEON path must run there; what x86 lacks there is no news. pixor-cli is selected
+# with the runtime so that both commands resolve the same features and tract is built
+# for aarch64 once (its unit tests run too, quickly).
+PIXOR_REQUIRE_ISA=neon PIXOR_SKIP_LOG= cargo test -p pixor-runtime -p pixor-cli --target "$target" --locked --lib --bins
 cargo build -p pixor-cli --target "$target" --locked
 kitti="${PIXOR_KITTI_DIR:-../shared/data/kitti}"
 frames=("$kitti/velodyne/000008.bin" "$kitti/velodyne/001545.bin")
