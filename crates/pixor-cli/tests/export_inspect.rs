@@ -188,3 +188,57 @@ fn inspect_says_which_kernels_this_machine_runs_and_what_it_derives() {
     assert_eq!(forced["kernels"], "portable");
     assert_eq!(forced["fused_convs"], auto["fused_convs"]);
 }
+
+#[test]
+fn a_self_contained_export_keeps_the_network_and_names_its_stages() {
+    let dir = tempfile::tempdir().unwrap();
+    let default = pixor_testkit::workspace_root().join("models/pixor-sim.onnx");
+    let plain = pixor(&["inspect", path_str(&default), "--json"]);
+    let plain: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    assert_eq!(plain["stages"], "network");
+    for (flags, stages) in [
+        (&["--with-preprocess"][..], "preprocess,network"),
+        (&["--with-decode"][..], "network,decode"),
+        (
+            &["--with-preprocess", "--with-decode"][..],
+            "preprocess,network,decode",
+        ),
+    ] {
+        let out = dir.path().join(format!("{stages}.onnx"));
+        let mut args = vec![
+            "export",
+            "--from-model",
+            path_str(&default),
+            "--out",
+            path_str(&out),
+        ];
+        args.extend(flags);
+        let o = pixor(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = pixor(&["inspect", path_str(&out), "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(report["stages"], stages);
+        for key in ["parameters", "macs", "input", "outputs", "config"] {
+            assert_eq!(report[key], plain[key], "{stages}: {key}");
+        }
+        let text = pixor(&["inspect", "--summary-only", path_str(&out)]);
+        assert!(String::from_utf8_lossy(&text.stdout).contains(&format!("stages       {stages}")));
+    }
+    // Stages are added to a plain export once, not to a model that has them.
+    let twice = pixor(&[
+        "export",
+        "--from-model",
+        path_str(&dir.path().join("network,decode.onnx")),
+        "--with-preprocess",
+        "--out",
+        path_str(&dir.path().join("twice.onnx")),
+    ]);
+    assert!(!twice.status.success());
+    assert!(
+        stderr(&twice).contains("already names its stages"),
+        "{}",
+        stderr(&twice)
+    );
+    assert!(!dir.path().join("twice.onnx").exists());
+}

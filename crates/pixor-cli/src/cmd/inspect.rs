@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use pixor_builder::{inspect, onnx_read};
+use pixor_builder::{inspect, onnx_read, Stages};
 use pixor_runtime::{DetectorOptions, Kernels};
 use serde::Serialize;
 
@@ -53,6 +53,9 @@ impl RuntimeReport {
 struct Report<'a> {
     #[serde(flatten)]
     summary: &'a inspect::ModelSummary,
+    /// The stages the graph holds (`pixor.stages`): `network`, or a self-contained
+    /// export's `preprocess,network,decode` (the summary describes the network).
+    stages: String,
     runtime: Runtime,
 }
 
@@ -65,16 +68,30 @@ enum Runtime {
 }
 
 pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
-    let (graph, config) = match &args.model {
-        Some(path) => onnx_read::read(path)?,
-        None => {
-            let name = Path::new(crate::default_model::NAME);
-            onnx_read::from_model_proto(
-                &onnx_read::decode(crate::default_model::BYTES, name)?,
-                name,
-            )?
-        }
+    let (bytes, name) = match &args.model {
+        Some(path) => (
+            std::fs::read(path).map_err(|e| pixor_builder::BuildError::file(path, e))?,
+            path.as_path(),
+        ),
+        None => (
+            crate::default_model::BYTES.to_vec(),
+            Path::new(crate::default_model::NAME),
+        ),
     };
+    let mut proto = onnx_read::decode(&bytes, name)?;
+    let stages = Stages::from_metadata(
+        proto
+            .metadata_props
+            .iter()
+            .map(|p| (p.key.as_str(), p.value.as_str())),
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", name.display()))?;
+    if !stages.is_network_only() {
+        // A self-contained export: describe its network, as the runtime takes it out.
+        let (_, network) = pixor_runtime::network_of(&bytes, &name.display().to_string())?;
+        proto = onnx_read::decode(&network, name)?;
+    }
+    let (graph, config) = onnx_read::from_model_proto(&proto, name)?;
     let summary = inspect::summarize(&graph, &config);
     let options = DetectorOptions::default().with_kernels(args.kernels.kernels()?);
     // A model the runtime cannot load is still described; the report says why.
@@ -97,6 +114,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
         };
         let report = Report {
             summary: &summary,
+            stages: stages.to_string(),
             runtime,
         };
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -105,7 +123,12 @@ pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
             Ok(r) => r.line(),
             Err(e) => format!("runtime here: cannot load it: {e}\n"),
         };
-        print!("{}{runtime}", summary.to_text(!args.summary_only));
+        let stages = if stages.is_network_only() {
+            String::new()
+        } else {
+            format!("stages       {stages} (a self-contained export; the network above)\n")
+        };
+        print!("{}{stages}{runtime}", summary.to_text(!args.summary_only));
     }
     Ok(ExitCode::SUCCESS)
 }
