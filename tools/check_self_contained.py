@@ -2,7 +2,8 @@
 """Checks self-contained PIXOR exports (`pixor export --with-preprocess --with-decode`) in
 other runtimes, stage by stage, against independent references.
 
-For each model (both stages inside) and each `.bin` frame, in each runtime named
+Each model must pass onnx's full checker (shape inference included). For each model
+(both stages inside) and each `.bin` frame, in each runtime named
 (tools/pixor_runtimes adapters), the graph runs on the points read straight from the
 file, with its inner BEV tensor and its `cls`/`reg` maps exposed, and:
 
@@ -123,6 +124,13 @@ def main():
     failures = []
     for m, model_path in enumerate(args.model):
         model = Path(model_path).read_bytes()
+        import onnx
+
+        try:
+            onnx.checker.check_model(onnx.load_from_string(model), full_check=True)
+        except onnx.checker.ValidationError as e:
+            print(f"FAILED: {model_path}: onnx checker: {' '.join(str(e).split())}")
+            return 1
         config, stages = pixor_runtimes.metadata(model)
         if stages != ["preprocess", "network", "decode"]:
             parser.error(f"{model_path}: stages {stages}; export it with --with-preprocess --with-decode")

@@ -264,6 +264,31 @@ fn onnxruntime_and_openvino_run_the_self_contained_graph_as_the_runtime_does() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
+    // Either stage alone passes onnx's full checker too (the whole graphs are checked below).
+    let default = pixor_testkit::workspace_root().join("models/pixor-sim.onnx");
+    let partial: Vec<PathBuf> = ["--with-preprocess", "--with-decode"]
+        .iter()
+        .map(|flag| {
+            let out = dir.path().join(format!("default{flag}.onnx"));
+            let args = [
+                OsStr::new("export"),
+                "--from-model".as_ref(),
+                default.as_os_str(),
+                flag.as_ref(),
+                "--out".as_ref(),
+                out.as_os_str(),
+            ];
+            run_ok(&args, None);
+            out
+        })
+        .collect();
+    let check = "import onnx, sys\nfor p in sys.argv[1:]: onnx.checker.check_model(onnx.load(p), full_check=True)";
+    let o = Command::new(&python)
+        .args(["-c", check])
+        .args(&partial)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for which in ["default", "pixor-kitti", "pixor-ph-kitti"] {
         let model = export(which, dir.path());
         let config = config_of(&model);
