@@ -2,8 +2,10 @@
 //! `--with-decode`): the runtime voxelizes and decodes with its own code, so it runs the
 //! network part alone, exactly as the plain export would have held it.
 
+use std::collections::HashSet;
+
 use pixor_config::{
-    DetectorConfig, Stages, BEV_NODE, DECODE_PREFIX, PREPROCESS_PREFIX, REG_CHANNELS,
+    DetectorConfig, Stages, BEV_NODE, DECODE_PREFIX, PREPROCESS_PREFIX, REG_CHANNELS, STAGES_KEY,
 };
 use tract_onnx::pb;
 
@@ -32,9 +34,11 @@ fn float_tensor(name: &str, dims: &[usize]) -> pb::ValueInfoProto {
 }
 
 /// Removes the stages the metadata names from `proto`'s graph, restoring the network's
-/// input (the BEV tensor of `input_shape`) and outputs (`cls`, `reg`); returns the
-/// stages removed ([`Stages::NETWORK`]: nothing to do, `proto` untouched). Refuses
-/// ([`ModelErrorKind::Stages`]) a graph where the named stages cannot be found.
+/// input (the BEV tensor of `input_shape`) and outputs (`cls`, `reg`) and dropping
+/// [`STAGES_KEY`], so that the result is a plain export; returns the stages removed
+/// ([`Stages::NETWORK`]: nothing to do, `proto` untouched). Refuses
+/// ([`ModelErrorKind::Stages`]) a graph where the named stages cannot be found, or whose
+/// network, once they are gone, reads a tensor nothing writes.
 pub(crate) fn take_network_out(
     proto: &mut pb::ModelProto,
     config: &DetectorConfig,
@@ -88,5 +92,30 @@ pub(crate) fn take_network_out(
     graph.node.retain(|n| !in_stage(&n.name));
     graph.initializer.retain(|t| !in_stage(&t.name));
     graph.value_info.retain(|v| !in_stage(&v.name));
+    // The network must stand alone: every tensor it reads written by itself, an
+    // initializer or its input.
+    let mut available: HashSet<&str> = graph
+        .initializer
+        .iter()
+        .map(|t| t.name.as_str())
+        .chain(graph.input.iter().map(|i| i.name.as_str()))
+        .collect();
+    for node in &graph.node {
+        if let Some(missing) = node
+            .input
+            .iter()
+            .find(|i| !i.is_empty() && !available.contains(i.as_str()))
+        {
+            return Err(refuse(format!(
+                "node {} of the network reads {missing}, which only a stage writes",
+                node.name
+            )));
+        }
+        available.extend(node.output.iter().map(String::as_str));
+    }
+    proto.metadata_props.retain(|p| p.key != STAGES_KEY);
+    if let Some(plain) = proto.doc_string.find(" (stages ") {
+        proto.doc_string.truncate(plain);
+    }
     Ok(stages)
 }
