@@ -27,7 +27,8 @@ def polygon(x, y, yaw, w, l):
 
 def detect(session, config, points):
     scores, boxes = session.run(["scores", "boxes"], {"points": points})
-    keep = scores > config["score_threshold"]  # rows come best first
+    # Rows come best first; a box that is not finite is no detection.
+    keep = (scores > config["score_threshold"]) & np.isfinite(boxes).all(axis=1)
     kept = []
     for score, box in zip(scores[keep], boxes[keep].astype(np.float64)):
         p = polygon(*box)

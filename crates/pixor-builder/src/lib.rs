@@ -171,12 +171,20 @@ impl Network {
 
     /// As [`Self::onnx_bytes`], with the voxelizer and/or the decoder inside the graph
     /// ([`stages::add_stages`]); `Stages::NETWORK` gives the plain export's bytes.
-    pub fn onnx_bytes_with(&self, stages: Stages) -> Vec<u8> {
+    /// Refuses ([`BuildError::Shape`], naming the decoder's `TopK`) what `add_stages`
+    /// refuses of this network's configuration: a `pre_nms_top_k` above
+    /// [`stages::decode::MAX_TOP_K`].
+    pub fn onnx_bytes_with(&self, stages: Stages) -> Result<Vec<u8>, BuildError> {
         use prost::Message;
         let mut model = onnx_write::to_model_proto(&self.graph, &self.config);
-        stages::add_stages(&mut model, &self.config, stages)
-            .expect("a freshly written network always takes its stages");
-        model.encode_to_vec()
+        stages::add_stages(&mut model, &self.config, stages).map_err(|detail| {
+            BuildError::Shape {
+                node: format!("{}top_k", pixor_config::DECODE_PREFIX),
+                op: "TopK",
+                detail,
+            }
+        })?;
+        Ok(model.encode_to_vec())
     }
 
     /// Writes [`Self::onnx_bytes`] to `path` through [`write_atomically`]; refuses as it
@@ -187,7 +195,7 @@ impl Network {
 
     /// Writes [`Self::onnx_bytes_with`] to `path` through [`write_atomically`].
     pub fn write_onnx_with(&self, path: &Path, stages: Stages) -> Result<(), BuildError> {
-        write_atomically(path, &self.onnx_bytes_with(stages))
+        write_atomically(path, &self.onnx_bytes_with(stages)?)
     }
 
     /// What `pixor inspect` reports about this network ([`inspect::summarize`]).

@@ -72,6 +72,42 @@ fn next_down(v: f32) -> f32 {
     }
 }
 
+/// Reflectances of columns whose float64 mean sits at or next to a float32 rounding
+/// midpoint, kept where a division computed as a multiplication by the reciprocal
+/// (tract's) gives another float32 than the contract's: these fail unless the graph
+/// corrects its quotient.
+fn midpoint_columns() -> Vec<Vec<f32>> {
+    let mut columns = Vec::new();
+    for i in 0..400u32 {
+        let f = 0.05f32 + 0.00237 * i as f32;
+        let step = f32::from_bits(f.to_bits() + 1) as f64 - f as f64;
+        let midpoint = f as f64 + 0.5 * step;
+        for count in [3usize, 5, 6, 7] {
+            // count - 2 equal large values, a remainder on a finer grid, and a tiny value
+            // that moves the mean by a fraction of a float64 step.
+            let big = (1.3 * f64::from(f)) as f32;
+            let rest = (midpoint * count as f64 - big as f64 * (count - 2) as f64) as f32;
+            for k in 0..8 {
+                let tiny = (midpoint * count as f64 * k as f64 * f64::EPSILON / 4.0) as f32;
+                let mut values = vec![big; count - 2];
+                values.extend([rest, tiny]);
+                let sum = values.iter().fold(0.0f64, |s, &v| s + v as f64);
+                let divided = (sum / count as f64) as f32;
+                let by_reciprocal = (sum * (1.0 / count as f64)) as f32;
+                if divided != by_reciprocal {
+                    columns.push(values);
+                }
+            }
+        }
+    }
+    assert!(
+        columns.len() >= 10,
+        "only {} columns tell the two apart",
+        columns.len()
+    );
+    columns
+}
+
 /// Clouds no real sweep holds, as `(name, points)`.
 fn awkward_clouds(config: &DetectorConfig) -> Vec<(String, Vec<[f32; 4]>)> {
     let (x, y, z) = (config.roi.x, config.roi.y, config.roi.z);
@@ -93,7 +129,19 @@ fn awkward_clouds(config: &DetectorConfig) -> Vec<(String, Vec<[f32; 4]>)> {
     }
     boundary.push([x[0] + 1.0, mid(y), mid(z), -0.3]);
     boundary.push([x[0] + 1.0, mid(y), mid(z), 0.2]);
+    let res = config.resolution.xy;
+    let columns = midpoint_columns();
+    let midpoints: Vec<[f32; 4]> = columns
+        .iter()
+        .enumerate()
+        .flat_map(|(i, values)| {
+            let cx = x[0] + ((i % 100) as f32 + 0.5) * res;
+            let cy = y[0] + ((i / 100) as f32 + 0.5) * res;
+            values.iter().map(move |&r| [cx, cy, mid(z), r])
+        })
+        .collect();
     vec![
+        ("midpoints".into(), midpoints),
         ("empty".into(), vec![]),
         ("one_point".into(), vec![centre]),
         (
@@ -119,20 +167,24 @@ fn write_bin(path: &Path, points: &[[f32; 4]]) {
     std::fs::write(path, bytes).unwrap();
 }
 
-/// The real frames and the awkward clouds of `config` (written into `dir`).
+/// The awkward clouds of `config` (written into `dir`), then the real frames.
 fn frames(config: &DetectorConfig, dir: &Path) -> Vec<PathBuf> {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut frames: Vec<PathBuf> = awkward_clouds(config)
+        .into_iter()
+        .map(|(name, points)| {
+            let path = dir.join(format!("{name}.bin"));
+            write_bin(&path, &points);
+            path
+        })
+        .collect();
     // The full sweeps (velodyne_reduced holds the same frames cropped).
-    let mut frames: Vec<PathBuf> = pixor_testkit::kitti_velodyne_files()
+    let real: Vec<PathBuf> = pixor_testkit::kitti_velodyne_files()
         .into_iter()
         .filter(|f| f.parent().is_some_and(|p| p.ends_with("velodyne")))
         .collect();
-    assert!(!frames.is_empty(), "no real frames");
-    std::fs::create_dir_all(dir).unwrap();
-    for (name, points) in awkward_clouds(config) {
-        let path = dir.join(format!("{name}.bin"));
-        write_bin(&path, &points);
-        frames.push(path);
-    }
+    assert!(!real.is_empty(), "no real frames");
+    frames.extend(real);
     frames
 }
 
@@ -338,5 +390,227 @@ fn onnxruntime_and_openvino_run_the_self_contained_graph_as_the_runtime_does() {
             "{report}"
         );
         eprintln!("{report}");
+    }
+}
+
+#[test]
+fn the_runtime_takes_out_exactly_the_plain_export_and_refuses_broken_stages() {
+    use prost::Message;
+    use tract_onnx::pb;
+    let dir = tempfile::tempdir().unwrap();
+    let default = pixor_testkit::workspace_root().join("models/pixor-sim.onnx");
+    let plain = std::fs::read(&default).unwrap();
+    for flags in [
+        &["--with-preprocess"][..],
+        &["--with-decode"][..],
+        &["--with-preprocess", "--with-decode"][..],
+    ] {
+        let out = dir.path().join("m.onnx");
+        let mut args = vec![
+            OsStr::new("export"),
+            "--from-model".as_ref(),
+            default.as_os_str(),
+        ];
+        args.extend(flags.iter().map(OsStr::new));
+        args.extend(["--out".as_ref(), out.as_os_str()]);
+        run_ok(&args, None);
+        let bytes = std::fs::read(&out).unwrap();
+        let (stages, network) = pixor_runtime::network_of(&bytes, "m.onnx").unwrap();
+        assert!(!stages.is_network_only());
+        assert!(
+            network.as_ref() == plain.as_slice(),
+            "{flags:?}: not the plain export's bytes"
+        );
+    }
+    let full = std::fs::read(dir.path().join("m.onnx")).unwrap();
+    let broken = |edit: &dyn Fn(&mut pb::ModelProto)| {
+        let mut model = pb::ModelProto::decode(full.as_slice()).unwrap();
+        edit(&mut model);
+        let bytes = model.encode_to_vec();
+        pixor_runtime::network_of(&bytes, "m.onnx")
+            .map(|(stages, _)| stages)
+            .expect_err("refused")
+            .to_string()
+    };
+    let e = broken(&|m| {
+        m.graph
+            .as_mut()
+            .unwrap()
+            .node
+            .retain(|n| n.name != pixor_config::BEV_NODE)
+    });
+    assert!(
+        e.contains(pixor_config::BEV_NODE) && e.starts_with("m.onnx: "),
+        "{e}"
+    );
+    let e = broken(&|m| {
+        let stages = m
+            .metadata_props
+            .iter_mut()
+            .find(|p| p.key == pixor_config::STAGES_KEY)
+            .unwrap();
+        stages.value = "decode,network".into();
+    });
+    assert!(e.contains(pixor_config::STAGES_KEY), "{e}");
+    let e = broken(&|m| {
+        let graph = m.graph.as_mut().unwrap();
+        let stage_tensor = graph
+            .node
+            .iter()
+            .find(|n| n.name.starts_with(pixor_config::PREPROCESS_PREFIX))
+            .unwrap()
+            .output[0]
+            .clone();
+        let network = graph
+            .node
+            .iter_mut()
+            .find(|n| !n.name.starts_with("pixor_"))
+            .unwrap();
+        network.input[0] = stage_tensor;
+    });
+    assert!(e.contains("which only a stage writes"), "{e}");
+}
+
+/// The decoder stage alone, cut out of a `--with-decode` export: inputs `cls`, `reg`.
+fn decoder_graph(dir: &Path) -> (PathBuf, DetectorConfig) {
+    use prost::Message;
+    use tract_onnx::pb;
+    let tiny = pixor_testkit::workspace_root().join("tests/golden/pixor-tiny.toml");
+    let model = dir.join("tiny.decode.onnx");
+    let args = [
+        OsStr::new("export"),
+        "--config".as_ref(),
+        tiny.as_os_str(),
+        "--with-decode".as_ref(),
+        "--out".as_ref(),
+        model.as_os_str(),
+    ];
+    run_ok(&args, None);
+    let config = config_of(&model);
+    let mut proto = pb::ModelProto::decode(std::fs::read(&model).unwrap().as_slice()).unwrap();
+    let graph = proto.graph.as_mut().unwrap();
+    graph
+        .node
+        .retain(|n| n.name.starts_with(pixor_config::DECODE_PREFIX));
+    let (h, w) = config.output_hw();
+    let input = |name: &str, channels: i64| pb::ValueInfoProto {
+        name: name.into(),
+        r#type: Some(pb::TypeProto {
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                elem_type: pb::tensor_proto::DataType::Float as i32,
+                shape: Some(pb::TensorShapeProto {
+                    dim: [1, channels, h as i64, w as i64]
+                        .map(|d| pb::tensor_shape_proto::Dimension {
+                            value: Some(pb::tensor_shape_proto::dimension::Value::DimValue(d)),
+                            ..Default::default()
+                        })
+                        .to_vec(),
+                }),
+            })),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    graph.input = vec![input("cls", 1), input("reg", 6)];
+    let cut = dir.join("decoder.onnx");
+    std::fs::write(&cut, proto.encode_to_vec()).unwrap();
+    (cut, config)
+}
+
+#[test]
+fn the_decoder_stage_orders_ties_handles_nan_and_every_quadrant_as_the_runtime() {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, config) = decoder_graph(dir.path());
+    assert_eq!(
+        (config.target_mean, config.target_std),
+        ([0.0; 6], [1.0; 6]),
+        "reg is v itself"
+    );
+    let (h, w) = config.output_hw();
+    let cells = h * w;
+    let k = config.pre_nms_top_k.min(cells);
+    let plan = tract_onnx::onnx()
+        .model_for_path(&model)
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
+    // Scores: few distinct values, so ties everywhere and at the cut; a NaN among the best.
+    let mut cls: Vec<f32> = (0..cells)
+        .map(|i| [0.1, 0.3, 0.3, 0.7, 0.3][i % 5])
+        .collect();
+    cls[7] = f32::NAN;
+    cls[11] = 1.0;
+    // Headings in every quadrant, on both axes and at the origin, zeros of both signs.
+    let directions = [
+        (1.0, 0.5),
+        (-1.0, 0.5),
+        (-1.0, -0.5),
+        (1.0, -0.5),
+        (0.0, 1.0),
+        (-0.0, 1.0),
+        (0.0, -1.0),
+        (-0.0, -1.0),
+        (-1.0, 0.0),
+        (-1.0, -0.0),
+        (1.0, -0.0),
+        (0.0, 0.0),
+        (-0.0, 0.0),
+        (0.0, -0.0),
+        (-0.0, -0.0),
+        (1e-30, 3.0),
+    ];
+    let mut reg = vec![0.0f32; 6 * cells];
+    for cell in 0..cells {
+        let (cos, sin) = directions[cell % directions.len()];
+        reg[cell] = cos;
+        reg[cells + cell] = sin;
+        reg[2 * cells + cell] = 0.01 * (cell % 13) as f32 - 0.05;
+        reg[3 * cells + cell] = -0.02 * (cell % 7) as f32;
+        reg[4 * cells + cell] = 0.5;
+        reg[5 * cells + cell] = 1.3;
+    }
+    let tensor = |data: &[f32], c: usize| {
+        tract_ndarray::Array4::from_shape_vec((1, c, h, w), data.to_vec())
+            .unwrap()
+            .into_tensor()
+    };
+    let outputs = plan
+        .run(tvec!(tensor(&cls, 1).into(), tensor(&reg, 6).into()))
+        .unwrap();
+    let scores = outputs[0]
+        .try_as_plain_ram()
+        .unwrap()
+        .as_slice::<f32>()
+        .unwrap()
+        .to_vec();
+    let boxes = outputs[1]
+        .try_as_plain_ram()
+        .unwrap()
+        .as_slice::<f32>()
+        .unwrap()
+        .to_vec();
+    let mut candidates = Vec::new();
+    Decoder::new(&config)
+        .decode(&cls, &reg, f32::NEG_INFINITY, &mut candidates)
+        .unwrap();
+    assert_eq!(scores.len(), k);
+    assert_eq!(candidates.len(), k, "the NaN cell is not among them");
+    for (i, c) in candidates.iter().enumerate() {
+        assert_eq!(c.score.to_bits(), scores[i].to_bits(), "row {i}");
+        let b = &boxes[5 * i..5 * i + 5];
+        // The yaw exactly where the runtime's float64 atan2 gives a float32 value.
+        assert_eq!(c.bbox.yaw as f32, b[2], "row {i} (cell {}): yaw", c.cell);
+        for (j, v) in [c.bbox.x, c.bbox.y, c.bbox.yaw, c.bbox.w, c.bbox.l]
+            .into_iter()
+            .enumerate()
+        {
+            assert!(
+                (v - b[j] as f64).abs() <= DECODE_TOL,
+                "row {i} field {j}: {v} vs {}",
+                b[j]
+            );
+        }
     }
 }

@@ -8,16 +8,24 @@
 //! reference point plus `(dx, dy)`; `yaw = atan2(sin, cos)`, built from `Atan` and
 //! `Where` (ONNX has no atan2); `w, l = exp`. The graph computes in float32 where the
 //! runtime computes in float64: the boxes agree within a few micrometres and
-//! microradians. No threshold is applied: a consumer keeps the rows whose score is
-//! above `score_threshold` (they come first) and runs oriented NMS, which ONNX lacks.
+//! microradians for centres within 128 m of the sensor (the centre is rounded to
+//! float32 once). No threshold is applied: a consumer keeps the rows whose score is
+//! above `score_threshold` (they come first) and whose box is finite (the runtime's
+//! decoder drops a box that is not: a NaN in `reg`, an overflowing `exp`), and runs
+//! oriented NMS, which ONNX lacks. A NaN score comes out as -inf, last.
 
 use pixor_config::{CellAnchor, DetectorConfig, REG_CHANNELS};
 use tract_onnx::pb::tensor_proto::DataType;
 
 use super::nodes::{Attr, StageWriter};
 
+/// The largest `pre_nms_top_k` the stage takes: its ranking holds k × k comparisons.
+pub const MAX_TOP_K: usize = 4096;
+
 /// Writes the stage into `w`, reading the maps `cls` and `reg` and producing the tensors
 /// `scores` and `boxes`.
+///
+/// `k` must be at most [`MAX_TOP_K`] (the ranking compares k × k pairs).
 pub(crate) fn write(
     w: &mut StageWriter,
     config: &DetectorConfig,
@@ -30,10 +38,14 @@ pub(crate) fn write(
 
     let flat = w.i64s("cells", &[1], &[cells as i64]);
     let cls = w.op("Reshape", &[cls, &flat], vec![]);
-    let best = best_cells(w, &cls, k as i64);
+    // A NaN score ranks below every other (as -inf): the runtime's decoder keeps none.
+    let nan = w.op("IsNaN", &[&cls], vec![]);
+    let lowest = w.f32_scalar("lowest", f32::NEG_INFINITY);
+    let ranked = w.op("Where", &[&nan, &lowest, &cls], vec![]);
+    let best = best_cells(w, &ranked, k as i64);
     w.op_into(
         "Gather",
-        &[&cls, &best],
+        &[&ranked, &best],
         vec![Attr::Int("axis", 0)],
         &[scores],
         "scores",
@@ -53,34 +65,36 @@ pub(crate) fn write(
     let [cos, sin, dx, dy, log_w, log_l] =
         std::array::from_fn::<_, REG_CHANNELS, _>(|c| c as i64).map(|c| w.pick(&values, c, 0));
 
-    // Each cell's reference point, from tables computed in f64 and rounded once.
+    // Each cell's reference point (computed in f64) as a float32 and the float32 of what
+    // that leaves out, the offset added to the small part first: the centre is then
+    // rounded once, not twice.
     let cell_size = config.resolution.xy as f64 * config.output_stride as f64;
     let offset = match config.cell_anchor {
         CellAnchor::Center => 0.5 * cell_size,
         CellAnchor::Corner => 0.0,
     };
-    let reference = |min: f32, n: usize| -> Vec<f32> {
-        (0..n)
-            .map(|i| (min as f64 + offset + i as f64 * cell_size) as f32)
-            .collect()
+    let width_i = w.i64_scalar("width", width as i64);
+    let row = w.op("Div", &[&best, &width_i], vec![]);
+    let column = w.op("Mod", &[&best, &width_i], vec![]);
+    let mut centre = |axis: &str, min: f32, n: usize, cells: &str, delta: &str| -> String {
+        let exact: Vec<f64> = (0..n)
+            .map(|i| min as f64 + offset + i as f64 * cell_size)
+            .collect();
+        let high: Vec<f32> = exact.iter().map(|&v| v as f32).collect();
+        let low: Vec<f32> = exact
+            .iter()
+            .zip(&high)
+            .map(|(&v, &h)| (v - h as f64) as f32)
+            .collect();
+        let high = w.f32s(&format!("reference_{axis}"), &[n as i64], &high);
+        let low = w.f32s(&format!("reference_{axis}_rest"), &[n as i64], &low);
+        let high = w.gather(&high, cells, 0);
+        let low = w.gather(&low, cells, 0);
+        let small = w.op("Add", &[&low, delta], vec![]);
+        w.op("Add", &[&high, &small], vec![])
     };
-    let ref_x = w.f32s(
-        "reference_x",
-        &[width as i64],
-        &reference(config.roi.x[0], width),
-    );
-    let ref_y = w.f32s(
-        "reference_y",
-        &[height as i64],
-        &reference(config.roi.y[0], height),
-    );
-    let width = w.i64_scalar("width", width as i64);
-    let row = w.op("Div", &[&best, &width], vec![]);
-    let column = w.op("Mod", &[&best, &width], vec![]);
-    let ref_x = w.gather(&ref_x, &column, 0);
-    let ref_y = w.gather(&ref_y, &row, 0);
-    let x = w.op("Add", &[&ref_x, &dx], vec![]);
-    let y = w.op("Add", &[&ref_y, &dy], vec![]);
+    let x = centre("x", config.roi.x[0], width, &column, &dx);
+    let y = centre("y", config.roi.y[0], height, &row, &dy);
     let yaw = atan2(w, &sin, &cos);
     let w_ = w.op("Exp", &[&log_w], vec![]);
     let l = w.op("Exp", &[&log_l], vec![]);
@@ -168,7 +182,11 @@ fn best_cells(w: &mut StageWriter, scores: &str, k: i64) -> String {
     w.scatter_with(&slots, &rank, &chosen, "none")
 }
 
-/// `atan2(y, x)` in `(-π, π]`: `atan(y / x)`, shifted by ±π where `x < 0`; 0 at the origin.
+/// `atan2(y, x)` in `(-π, π]`: `atan(y / x)`, shifted by ±π where `x < 0`; ±π/2 by the
+/// sign of y where x is zero (of either sign), and 0 at the origin. Where the runtime's
+/// float64 atan2 reads the sign of a zero (±π at `(±0, x < 0)`, π at `(0, -0)`), the
+/// heading differs by 2π (the same angle) or is undefined (the origin); runtimes also
+/// fold `x · 1 + 0` to `x`, which keeps a -0 the runtime's arithmetic would not.
 fn atan2(w: &mut StageWriter, y: &str, x: &str) -> String {
     let ratio = w.op("Div", &[y, x], vec![]);
     let angle = w.op("Atan", &[&ratio], vec![]);
@@ -180,8 +198,12 @@ fn atan2(w: &mut StageWriter, y: &str, x: &str) -> String {
     let shifted = w.op("Where", &[&upper, &up, &down], vec![]);
     let left = w.op("Less", &[x, &zero], vec![]);
     let angle = w.op("Where", &[&left, &shifted, &angle], vec![]);
+    let half_pi = w.f32_scalar("half_pi", std::f32::consts::FRAC_PI_2);
+    let minus_half_pi = w.f32_scalar("minus_half_pi", -std::f32::consts::FRAC_PI_2);
+    let above = w.op("Greater", &[y, &zero], vec![]);
+    let below = w.op("Less", &[y, &zero], vec![]);
+    let on_axis = w.op("Where", &[&below, &minus_half_pi, &zero], vec![]);
+    let on_axis = w.op("Where", &[&above, &half_pi, &on_axis], vec![]);
     let x0 = w.op("Equal", &[x, &zero], vec![]);
-    let y0 = w.op("Equal", &[y, &zero], vec![]);
-    let origin = w.op("And", &[&x0, &y0], vec![]);
-    w.op("Where", &[&origin, &zero, &angle], vec![])
+    w.op("Where", &[&x0, &on_axis, &angle], vec![])
 }

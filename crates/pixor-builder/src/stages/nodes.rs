@@ -1,5 +1,5 @@
 //! A small writer of ONNX nodes and initializers for the stages: every name it makes
-//! carries the stage's prefix, every tensor it adds is typed.
+//! carries the stage's prefix, every initializer it adds says its type.
 
 use tract_onnx::pb;
 use tract_onnx::pb::attribute_proto::AttributeType;
@@ -93,8 +93,8 @@ impl StageWriter {
         format!("{}{what}_{}", self.prefix, self.count)
     }
 
-    /// Node `op` reading `inputs`, with one output, named after `what`; returns the
-    /// output's name.
+    /// Node `op` reading `inputs`, with one output named after the op and numbered;
+    /// returns the output's name (the node's too).
     pub(crate) fn op(&mut self, op: &str, inputs: &[&str], attrs: Vec<Attr>) -> String {
         let out = self.fresh(&op.to_ascii_lowercase());
         self.op_into(op, inputs, attrs, &[&out], &out.clone());

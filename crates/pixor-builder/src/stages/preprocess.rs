@@ -13,7 +13,10 @@
 //!   Comparisons are exact everywhere; OpenVINO, for one, turns a division by a constant
 //!   into a multiplication by its reciprocal, which moves points across cell lines.
 //! * Occupancy is a `ScatterND` (reduction `add`) of ones, clamped to 1; counts and the
-//!   reflectance sums are `ScatterND` adds too, the sums in float64 in file order, the
+//!   reflectance sums are `ScatterND` adds too, in float64, the sums in file order where
+//!   the runtime accumulates a repeated index in update order (onnxruntime and tract
+//!   do; where a column's float64 sum is exact, as it is for real sweeps, the order
+//!   does not matter), the
 //!   mean a float64 division cast to float32, as the contract says, computed so that a
 //!   runtime's inexact division changes nothing ([`super::quotient`]).
 
@@ -174,18 +177,19 @@ pub(crate) fn write(
     let occupancy = w.scatter_add(&occupancy, &element, &ones);
     let occupancy = w.op("Min", &[&occupancy, &one_f], vec![]);
 
-    // The mean reflectance: float64 sums over float32 counts (exact below 2^24 points).
+    // The mean reflectance: float64 sums over float64 counts.
     let reflectance = w.pick(&points, 3, 1);
     let reflectance = w.gather(&reflectance, &kept, 0);
     let reflectance = w.cast(&reflectance, DataType::Double);
     let column = w.op("Unsqueeze", &[&column, &along], vec![]);
     let plane_len = w.i64s("plane_len", &[1], &[cells]);
-    let counts = w.filled(&plane_len, DataType::Float, 0.0);
-    let counts = w.scatter_add(&counts, &column, &ones);
+    let ones_f64 = w.filled(&kept_shape, DataType::Double, 1.0);
+    let counts = w.filled(&plane_len, DataType::Double, 0.0);
+    let counts = w.scatter_add(&counts, &column, &ones_f64);
     let sums = w.filled(&plane_len, DataType::Double, 0.0);
     let sums = w.scatter_add(&sums, &column, &reflectance);
-    let counts = w.op("Max", &[&counts, &one_f], vec![]);
-    let counts = w.cast(&counts, DataType::Double);
+    let one_f64 = w.f64s("one", &[], &[1.0]);
+    let counts = w.op("Max", &[&counts, &one_f64], vec![]);
     let mean = super::quotient::exact_quotient(w, &sums, &counts);
 
     let flat = w.op("Concat", &[&occupancy, &mean], vec![Attr::Int("axis", 0)]);

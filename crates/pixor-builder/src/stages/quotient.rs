@@ -1,5 +1,7 @@
-//! `float32(float64(s / c))` for finite float64 sums `s` and small positive integer counts `c`,
-//! exactly, in runtimes whose division is not: tract rewrites every float division as a
+//! `float32(float64(s / c))` for finite float64 sums `s` and positive integer counts
+//! `c` up to 2^24, exactly wherever the result is a normal float32 below its largest
+//! (a subnormal or overflowing mean is rounded as the runtime's division rounds it), in
+//! runtimes whose division is not exact: tract rewrites every float division as a
 //! multiplication by the reciprocal, which moves a quotient near a float32 rounding
 //! midpoint to the wrong side of it.
 //!

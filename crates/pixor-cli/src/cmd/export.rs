@@ -17,7 +17,7 @@ pub struct ExportArgs {
     #[arg(
         long,
         value_name = "ONNX",
-        conflicts_with_all = ["config", "weights", "fold_bn", "save_weights", "random_bn_stats"],
+        conflicts_with_all = ["config", "weights", "seed", "fold_bn", "save_weights", "random_bn_stats"],
         requires = "stages"
     )]
     from_model: Option<PathBuf>,
@@ -27,9 +27,9 @@ pub struct ExportArgs {
     /// Trained weights (safetensors, PyTorch state-dict names); seeded random otherwise.
     #[arg(long)]
     weights: Option<PathBuf>,
-    /// Seed of the random initialization.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed of the random initialization [default: 0].
+    #[arg(long)]
+    seed: Option<u64>,
     /// Fold each BatchNorm into the convolution before it.
     #[arg(long)]
     fold_bn: bool,
@@ -77,7 +77,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     }
     let config_path = args.config.as_deref().expect("clap requires --config here");
     let profile = Profile::load(config_path)?;
-    let mut net = Network::from_profile(&profile, args.seed)
+    let mut net = Network::from_profile(&profile, args.seed.unwrap_or(0))
         .with_context(|| format!("{}", config_path.display()))?;
     if let Some(w) = &args.weights {
         net.import_weights(w)?;
