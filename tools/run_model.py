@@ -5,12 +5,13 @@ runs the network in runtimes it does not link.
 
 On start it prints {"inputs": [...], "outputs": [...], "float64": bool} (the graph's
 names, after --expose, and whether the runtime computes float64 as such). Then for each request line {"inputs": {NAME: "in.npy", ...}, "out": "DIR"}
-it runs the model, writes each output to DIR/NAME.npy and prints {"ok": true}, or
-{"error": "one line"}; it exits at the end of stdin.
+it runs the model, writes output i (in the order of "outputs") to DIR/i.npy and prints
+{"ok": true}, or {"error": "one line"}; it exits at the end of stdin.
 """
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -20,9 +21,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pixor_runtimes  # noqa: E402
 
 
+# Replies go to the original stdout; anything else that writes there (a runtime's own
+# C++ logging, a library's print) goes to stderr instead, so no stray line ever reads
+# as a reply.
+REPLIES = os.fdopen(os.dup(1), "w")
+os.dup2(2, 1)
+sys.stdout = sys.stderr
+
+
 def reply(value):
-    sys.stdout.write(json.dumps(value) + "\n")
-    sys.stdout.flush()
+    REPLIES.write(json.dumps(value) + "\n")
+    REPLIES.flush()
 
 
 def main():
@@ -49,21 +58,16 @@ def main():
     except Exception as e:  # every runtime raises its own types
         reply({"error": f"{args.runtime} cannot load it: {' '.join(str(e).split())}"})
         return 1
-    reply(
-        {
-            "inputs": inputs,
-            "outputs": [o.name for o in graph.output],
-            "float64": pixor_runtimes.computes_float64(module),
-        }
-    )
+    outputs = [o.name for o in graph.output]
+    reply({"inputs": inputs, "outputs": outputs, "float64": pixor_runtimes.computes_float64(module)})
     for line in sys.stdin:
         try:
             request = json.loads(line)
             feeds = {name: np.load(path) for name, path in request["inputs"].items()}
-            outputs = run(feeds)
+            results = run(feeds)
             out = Path(request["out"])
-            for name, value in outputs.items():
-                np.save(out / f"{name}.npy", np.ascontiguousarray(value))
+            for i, name in enumerate(outputs):
+                np.save(out / f"{i}.npy", np.ascontiguousarray(results[name]))
             reply({"ok": True})
         except Exception as e:
             reply({"error": f"{args.runtime}: {' '.join(str(e).split())}"})

@@ -13,7 +13,8 @@ use serde::Serialize;
 use super::served::ModelServer;
 
 /// Units in the last place of the mean reflectance a runtime without float64 is allowed:
-/// measured up to 10 on the real frames (OpenVINO 2026.5, its sums in float32).
+/// its column sums accumulate a float32 rounding per point (README, "Self-contained
+/// models", gives what OpenVINO's are).
 pub const FLOAT32_RUNTIME_MEAN_ULPS: u32 = 32;
 /// Metres (x, y, w, l) and radians (yaw): the graph decodes in float32, the runtime in
 /// float64.

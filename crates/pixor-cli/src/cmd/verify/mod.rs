@@ -56,6 +56,8 @@ pub struct VerifyArgs {
     inputs: Vec<PathBuf>,
     /// The runtime to hold tract to: onnxruntime (linked, --ort-lib), or a runtime served
     /// from --python by its adapter in tools/pixor_runtimes (openvino) or in --adapters.
+    /// A self-contained export's stages run in the reference through its Python adapter
+    /// (for onnxruntime too): --python then needs onnx and the runtime's package.
     #[arg(long, default_value = LINKED_REFERENCE, value_parser = adapter_name)]
     reference: String,
     /// A folder of further runtime adapters, `<runtime>.py` each (tools/pixor_runtimes
@@ -97,7 +99,7 @@ enum ReferenceNetwork {
     /// A runtime served from Python, given tract's input tensor; its maps decoded and
     /// NMS applied by the runtime's decoder with tract's thresholds.
     Served {
-        server: ModelServer,
+        server: Box<ModelServer>,
         input: String,
         candidates: Vec<Candidate>,
     },
@@ -424,7 +426,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<ExitCode> {
             };
             ReferenceNetwork::Served {
                 input: input.clone(),
-                server,
+                server: Box::new(server),
                 candidates: Vec::new(),
             }
         }

@@ -31,6 +31,7 @@ const ADAPTERS: [(&str, &str); 3] = [
 #[derive(Deserialize)]
 struct Hello {
     inputs: Vec<String>,
+    outputs: Vec<String>,
     float64: bool,
 }
 
@@ -48,7 +49,20 @@ pub struct ModelServer {
     stdin: ChildStdin,
     stdout: BufReader<ChildStdout>,
     dir: tempfile::TempDir,
+    log: PathBuf,
     inputs: Vec<String>,
+    outputs: Vec<String>,
+}
+
+/// The last non-empty line the runtime wrote to its stderr, or `fallback`.
+fn last_line(log: &Path, fallback: &str) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    text.lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or(fallback)
+        .trim()
+        .to_string()
 }
 
 impl ModelServer {
@@ -105,36 +119,38 @@ impl ModelServer {
                 )
             })?;
         let stdin = child.stdin.take().expect("piped");
-        let mut stdout = BufReader::new(child.stdout.take().expect("piped"));
+        let stdout = BufReader::new(child.stdout.take().expect("piped"));
+        // From here the child is ours to end: dropping the server kills and reaps it.
+        let mut server = ModelServer {
+            runtime: runtime.to_string(),
+            float64: true,
+            child,
+            stdin,
+            stdout,
+            dir,
+            log: log_path,
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+        };
         let mut line = String::new();
-        stdout
+        server
+            .stdout
             .read_line(&mut line)
             .with_context(|| format!("reading {runtime}'s first reply"))?;
         if let Ok(Reply { error: Some(e) }) = serde_json::from_str::<Reply>(&line) {
             bail!("{e}");
         }
         let hello: Hello = serde_json::from_str(&line).map_err(|_| {
-            let log = std::fs::read_to_string(&log_path).unwrap_or_default();
-            let reason = log
-                .lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or("no reply");
             anyhow::anyhow!(
                 "{runtime} did not start: {} (on {}; pip install -r tools/requirements.txt)",
-                reason.trim(),
+                last_line(&server.log, "no reply"),
                 python.display()
             )
         })?;
-        Ok(ModelServer {
-            runtime: runtime.to_string(),
-            float64: hello.float64,
-            child,
-            stdin,
-            stdout,
-            dir,
-            inputs: hello.inputs,
-        })
+        server.float64 = hello.float64;
+        server.inputs = hello.inputs;
+        server.outputs = hello.outputs;
+        Ok(server)
     }
 
     /// The graph's input names.
@@ -155,8 +171,9 @@ impl ModelServer {
         let out = self.dir.path().join("out");
         std::fs::create_dir_all(&out).context("creating the runtime's output folder")?;
         let mut inputs = serde_json::Map::new();
-        for (name, array) in feeds {
-            let path = self.dir.path().join(format!("{name}.in.npy"));
+        // Files by position, never by tensor name: a name is no safe file name.
+        for (i, (name, array)) in feeds.iter().enumerate() {
+            let path = self.dir.path().join(format!("input{i}.npy"));
             let file = std::fs::File::create(&path).with_context(|| path.display().to_string())?;
             array
                 .write_npy(std::io::BufWriter::new(file))
@@ -174,24 +191,20 @@ impl ModelServer {
         match serde_json::from_str::<Reply>(&line) {
             Ok(Reply { error: None }) => {}
             Ok(Reply { error: Some(e) }) => bail!("{e}"),
-            Err(_) => bail!("{} stopped without a reply", self.runtime),
+            Err(_) => bail!(
+                "{} stopped without a reply: {}",
+                self.runtime,
+                last_line(&self.log, "no message")
+            ),
         }
         let mut outputs = HashMap::new();
-        for entry in std::fs::read_dir(&out).context("reading the runtime's outputs")? {
-            let path: PathBuf = entry?.path();
-            let Some(name) = path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(|n| n.strip_suffix(".npy"))
-            else {
-                continue;
-            };
-            let name = name.to_string();
-            let file = std::fs::File::open(&path).with_context(|| path.display().to_string())?;
-            let array =
-                ArrayD::<f32>::read_npy(file).with_context(|| path.display().to_string())?;
+        for (i, name) in self.outputs.iter().enumerate() {
+            let what = || format!("{}'s output {name}", self.runtime);
+            let path = out.join(format!("{i}.npy"));
+            let file = std::fs::File::open(&path).with_context(what)?;
+            let array = ArrayD::<f32>::read_npy(file).with_context(what)?;
             std::fs::remove_file(&path).ok();
-            outputs.insert(name, array);
+            outputs.insert(name.clone(), array);
         }
         Ok(outputs)
     }
@@ -199,7 +212,8 @@ impl ModelServer {
 
 impl Drop for ModelServer {
     fn drop(&mut self) {
-        // Closing stdin ends the server's loop; wait so no process outlives the command.
+        // Killed rather than asked (a runtime may be stuck), then reaped, so that no
+        // process outlives the command or its scratch folder.
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
