@@ -1,5 +1,7 @@
-//! `pixor verify` on the real KITTI frames for the paper and philip-huang profiles, a
-//! deliberately broken stage named in the exit, and `detect --backend` on both runtimes.
+//! `pixor verify` on the real KITTI frames for the paper and philip-huang profiles,
+//! against onnxruntime and OpenVINO, a self-contained export's stages, a further runtime
+//! by its adapter, a deliberately broken stage named in the exit, and `detect --backend`
+//! on tract, onnxruntime and OpenVINO.
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};

@@ -1,5 +1,6 @@
 //! The runtime options `detect`, `verify`, `bench` and `inspect` share: where onnxruntime
-//! is, which kernels run, and the one environment variable that sets their default.
+//! and OpenVINO are, which kernels run, and the environment variables that set their
+//! defaults.
 //!
 //! The runtime library reads no environment variable of its own; the binary does, here,
 //! and refuses a value it does not take in one line naming the variable, so that a typo

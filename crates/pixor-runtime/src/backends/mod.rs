@@ -43,7 +43,7 @@ pub enum Backend {
     /// OpenVINO's CPU plugin, in float32, from the C API library `library` (the
     /// `openvino` wheel's `libopenvino_c.so.*`). Needs the crate's `openvino` feature
     /// (without it, loading is refused with [`crate::OptionsError::NoOpenvino`]); runs
-    /// the graph as exported.
+    /// the network as exported (a self-contained export's stages taken out).
     Openvino {
         /// The `libopenvino_c.so` to open (once per process).
         library: PathBuf,

@@ -33,12 +33,34 @@ fn open_library(library: &Path) -> Result<(), OptionsError> {
         }
         return Ok(());
     }
-    openvino_sys::library::load_from(library).map_err(|reason| OptionsError::OpenvinoLoad {
+    let refused = |reason: String| OptionsError::OpenvinoLoad {
         library: library.to_path_buf(),
         reason,
-    })?;
+    };
+    // openvino-sys panics on a library without the functions it checks the version
+    // with (any other .so named by mistake): look for them first.
+    // SAFETY: opening a shared library runs its initializers, as openvino-sys's own
+    // opening of it would; no symbol is called here.
+    let probe = unsafe { libloading::Library::new(library) }
+        .map_err(|e| refused(format!("cannot open it: {e}")))?;
+    for symbol in [
+        "ov_get_openvino_version",
+        "ov_version_free",
+        "ov_core_create",
+    ] {
+        // SAFETY: the symbol is only looked up, never called through this type.
+        let found = unsafe { probe.get::<unsafe extern "C" fn()>(symbol.as_bytes()) }.is_ok();
+        if !found {
+            return Err(refused(format!(
+                "not OpenVINO's C API library (no {symbol})"
+            )));
+        }
+    }
+    drop(probe);
+    // Once openvino-sys opened a file it keeps it, whatever its version check says.
+    let opened = openvino_sys::library::load_from(library);
     *slot = Some(library.to_path_buf());
-    Ok(())
+    opened.map_err(refused)
 }
 
 fn run_error(step: &str, e: impl std::fmt::Display) -> NetworkError {
