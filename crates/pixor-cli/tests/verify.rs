@@ -233,13 +233,19 @@ fn a_missing_onnxruntime_library_is_one_clear_error() {
         message.contains("/nonexistent/libonnxruntime.so") && message.trim().lines().count() == 1,
         "{message}"
     );
-    for (flag, expected) in [
+    // Another runtime's library named by mistake: refused in one line, no panic.
+    let ort = pixor_testkit::ort_library().map(|p| p.display().to_string());
+    let mut cases = vec![
         (None, "--openvino-lib"),
         (
             Some("/nonexistent/libopenvino_c.so"),
             "/nonexistent/libopenvino_c.so",
         ),
-    ] {
+    ];
+    if let Some(ort) = &ort {
+        cases.push((Some(ort.as_str()), "not OpenVINO's C API library"));
+    }
+    for (flag, expected) in cases {
         let mut args: Vec<&OsStr> = vec![
             "detect".as_ref(),
             "--backend".as_ref(),
