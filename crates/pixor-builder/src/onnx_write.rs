@@ -80,12 +80,20 @@ fn attributes(op: &Op) -> Vec<pb::AttributeProto> {
     }
 }
 
-fn value_info(name: &str, shape: Shape) -> pb::ValueInfoProto {
+/// A tensor's declaration: its element type and dims, `None` for a symbolic one (`N`).
+pub(crate) fn tensor_info(
+    name: &str,
+    data_type: pb::tensor_proto::DataType,
+    dims: &[Option<i64>],
+) -> pb::ValueInfoProto {
     use pb::tensor_shape_proto::{dimension::Value, Dimension};
-    let dim = shape
+    let dim = dims
         .iter()
-        .map(|&d| Dimension {
-            value: Some(Value::DimValue(d as i64)),
+        .map(|d| Dimension {
+            value: Some(match d {
+                Some(v) => Value::DimValue(*v),
+                None => Value::DimParam("N".into()),
+            }),
             ..Default::default()
         })
         .collect();
@@ -93,13 +101,18 @@ fn value_info(name: &str, shape: Shape) -> pb::ValueInfoProto {
         name: name.into(),
         r#type: Some(pb::TypeProto {
             value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
-                elem_type: FLOAT,
+                elem_type: data_type as i32,
                 shape: Some(pb::TensorShapeProto { dim }),
             })),
             ..Default::default()
         }),
         ..Default::default()
     }
+}
+
+fn value_info(name: &str, shape: Shape) -> pb::ValueInfoProto {
+    let dims: Vec<Option<i64>> = shape.iter().map(|&d| Some(d as i64)).collect();
+    tensor_info(name, pb::tensor_proto::DataType::Float, &dims)
 }
 
 fn node_proto(graph: &Graph, id: usize, node: &Node) -> pb::NodeProto {

@@ -21,36 +21,8 @@ use pixor_config::{
 };
 use tract_onnx::pb;
 
+use crate::onnx_write::tensor_info;
 use nodes::StageWriter;
-
-fn tensor_info(
-    name: &str,
-    data_type: pb::tensor_proto::DataType,
-    dims: &[Option<i64>],
-) -> pb::ValueInfoProto {
-    use pb::tensor_shape_proto::{dimension::Value, Dimension};
-    let dim = dims
-        .iter()
-        .map(|d| Dimension {
-            value: Some(match d {
-                Some(v) => Value::DimValue(*v),
-                None => Value::DimParam("N".into()),
-            }),
-            ..Default::default()
-        })
-        .collect();
-    pb::ValueInfoProto {
-        name: name.into(),
-        r#type: Some(pb::TypeProto {
-            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
-                elem_type: data_type as i32,
-                shape: Some(pb::TensorShapeProto { dim }),
-            })),
-            ..Default::default()
-        }),
-        ..Default::default()
-    }
-}
 
 /// Adds `stages` to a plain export's model (as [`crate::onnx_write::to_model_proto`]
 /// writes it), in place. The model must hold the network alone: one graph input (the
