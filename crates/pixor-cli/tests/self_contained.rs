@@ -62,16 +62,6 @@ fn config_of(model: &Path) -> DetectorConfig {
     pixor_runtime::read_model_config(&std::fs::read(model).unwrap(), "model").unwrap()
 }
 
-fn next_down(v: f32) -> f32 {
-    if v > 0.0 {
-        f32::from_bits(v.to_bits() - 1)
-    } else if v == 0.0 {
-        -f32::from_bits(1)
-    } else {
-        f32::from_bits(v.to_bits() + 1)
-    }
-}
-
 /// Reflectances of columns whose float64 mean sits at or next to a float32 rounding
 /// midpoint, kept where a division computed as a multiplication by the reciprocal
 /// (tract's) gives another float32 than the contract's: these fail unless the graph
@@ -115,7 +105,12 @@ fn awkward_clouds(config: &DetectorConfig) -> Vec<(String, Vec<[f32; 4]>)> {
     let centre = [mid(x), mid(y), mid(z), 0.5];
     let mut boundary = Vec::new();
     for (axis, range) in [x, y, z].into_iter().enumerate() {
-        for v in [range[0], next_down(range[0]), range[1], next_down(range[1])] {
+        for v in [
+            range[0],
+            range[0].next_down(),
+            range[1],
+            range[1].next_down(),
+        ] {
             let mut p = centre;
             p[axis] = v;
             p[3] = 0.25 + 0.01 * boundary.len() as f32;
@@ -288,31 +283,12 @@ fn tract_runs_the_self_contained_graph_bit_for_bit_with_the_runtime() {
     }
 }
 
-/// Whether the verification Python has OpenVINO (tools/requirements.txt installs it).
-fn has_openvino(python: &Path) -> bool {
-    let found = Command::new(python)
-        .args(["-c", "import openvino"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        pixor_testkit::skip(
-            &pixor_testkit::current_test(),
-            pixor_testkit::Missing::Python,
-            &format!(
-                "{} has no openvino (pip install -r tools/requirements.txt)",
-                python.display()
-            ),
-        );
-    }
-    found
-}
-
 #[test]
 fn onnxruntime_and_openvino_run_the_self_contained_graph_as_the_runtime_does() {
     let (Some(python), Some(ort)) = (pixor_testkit::python(), pixor_testkit::ort_library()) else {
         return;
     };
-    if !has_openvino(&python) {
+    if !pixor_testkit::python_has(&python, "openvino") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -361,21 +361,7 @@ fn detect_gives_the_same_boxes_on_tract_onnxruntime_and_openvino() {
 /// The verification Python with OpenVINO, or a skip.
 fn openvino_python() -> Option<PathBuf> {
     let python = pixor_testkit::python()?;
-    let found = std::process::Command::new(&python)
-        .args(["-c", "import openvino"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        pixor_testkit::skip(
-            &pixor_testkit::current_test(),
-            pixor_testkit::Missing::Python,
-            &format!(
-                "{} has no openvino (pip install -r tools/requirements.txt)",
-                python.display()
-            ),
-        );
-    }
-    found.then_some(python)
+    pixor_testkit::python_has(&python, "openvino").then_some(python)
 }
 
 fn real_frames() -> PathBuf {

@@ -350,16 +350,6 @@ impl DetectorConfig {
 mod boundary_tests {
     use super::*;
 
-    fn next_down(v: f32) -> f32 {
-        if v > 0.0 {
-            f32::from_bits(v.to_bits() - 1)
-        } else if v == 0.0 {
-            -f32::from_bits(1)
-        } else {
-            f32::from_bits(v.to_bits() + 1)
-        }
-    }
-
     #[test]
     fn each_boundary_is_the_first_value_of_its_cell() {
         for (min, res, n) in [
@@ -377,7 +367,7 @@ mod boundary_tests {
                     "{min} {res} k={k} v={v}"
                 );
                 assert!(
-                    cell_index(next_down(v), min, res).unwrap() < k as i64,
+                    cell_index(v.next_down(), min, res).unwrap() < k as i64,
                     "k={k} v={v}"
                 );
             }

@@ -164,80 +164,77 @@ pub fn run_tool(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> Strin
     stdout
 }
 
-/// The onnxruntime shared library for cross-runtime tests: `ORT_DYLIB_PATH`, else the one
-/// the venv's onnxruntime wheel ships. `None` (with a note) when absent and not required;
-/// a panic when required.
-pub fn ort_library() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
-        return Some(PathBuf::from(p));
-    }
+/// The newest `<prefix>*` file in `site-packages/<folder>` of the workspace's venv.
+fn venv_library(folder: &str, prefix: &str) -> Option<PathBuf> {
     let lib = workspace_root().join(".venv/lib");
-    let found = std::fs::read_dir(&lib)
+    std::fs::read_dir(lib)
         .into_iter()
         .flatten()
         .flatten()
         .find_map(|python| {
-            let capi = python.path().join("site-packages/onnxruntime/capi");
-            let mut libs: Vec<PathBuf> = std::fs::read_dir(capi)
+            let dir = python.path().join("site-packages").join(folder);
+            let mut libs: Vec<PathBuf> = std::fs::read_dir(dir)
                 .into_iter()
                 .flatten()
                 .flatten()
                 .map(|e| e.path())
                 .filter(|p| {
                     p.file_name()
-                        .is_some_and(|n| n.to_string_lossy().starts_with("libonnxruntime.so"))
+                        .is_some_and(|n| n.to_string_lossy().starts_with(prefix))
                 })
                 .collect();
             libs.sort();
             libs.pop()
-        });
+        })
+}
+
+/// A runtime's shared library for cross-runtime tests: `$variable`, else the one its
+/// wheel ships in the venv (`folder`, files named `prefix*`). `None` (with a note)
+/// when absent and not required; a panic when required.
+fn runtime_library(variable: &str, folder: &str, prefix: &str) -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os(variable).filter(|p| !p.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    let found = venv_library(folder, prefix);
     if found.is_none() {
         skip(
             &current_test(),
             Missing::Python,
             &format!(
-                "no libonnxruntime.so under {} (run .ci/run or set ORT_DYLIB_PATH)",
-                lib.display()
+                "no {prefix}* under .venv/lib/*/site-packages/{folder} (run .ci/run or set {variable})"
             ),
         );
     }
     found
 }
 
+/// The onnxruntime shared library for cross-runtime tests: `ORT_DYLIB_PATH`, else the one
+/// the venv's onnxruntime wheel ships. `None` (with a note) when absent and not required;
+/// a panic when required.
+pub fn ort_library() -> Option<PathBuf> {
+    runtime_library("ORT_DYLIB_PATH", "onnxruntime/capi", "libonnxruntime.so")
+}
+
 /// OpenVINO's C API library for the `openvino` backend's tests: `PIXOR_OPENVINO_LIB`, else
 /// the one the venv's openvino wheel ships. `None` (with a note) when absent and not
 /// required; a panic when required.
 pub fn openvino_library() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("PIXOR_OPENVINO_LIB").filter(|p| !p.is_empty()) {
-        return Some(PathBuf::from(p));
-    }
-    let lib = workspace_root().join(".venv/lib");
-    let found = std::fs::read_dir(&lib)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .find_map(|python| {
-            let libs = python.path().join("site-packages/openvino/libs");
-            let mut found: Vec<PathBuf> = std::fs::read_dir(libs)
-                .into_iter()
-                .flatten()
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| {
-                    p.file_name()
-                        .is_some_and(|n| n.to_string_lossy().starts_with("libopenvino_c.so"))
-                })
-                .collect();
-            found.sort();
-            found.pop()
-        });
-    if found.is_none() {
+    runtime_library("PIXOR_OPENVINO_LIB", "openvino/libs", "libopenvino_c.so")
+}
+
+/// Whether `python` imports `module`; a [`skip`] of the running test when it does not.
+pub fn python_has(python: &Path, module: &str) -> bool {
+    let found = Command::new(python)
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
         skip(
             &current_test(),
             Missing::Python,
             &format!(
-                "no libopenvino_c.so under {} (run .ci/run or set PIXOR_OPENVINO_LIB)",
-                lib.display()
+                "{} has no {module} (pip install -r tools/requirements.txt)",
+                python.display()
             ),
         );
     }
