@@ -8,7 +8,7 @@
 //! reference point plus `(dx, dy)`; `yaw = atan2(sin, cos)`, built from `Atan` and
 //! `Where` (ONNX has no atan2); `w, l = exp`. The graph computes in float32 where the
 //! runtime computes in float64: the boxes agree within a few micrometres and
-//! microradians for centres within 128 m of the sensor (the centre is rounded to
+//! microradians for centres within 256 m of the sensor (the centre is rounded to
 //! float32 once). No threshold is applied: a consumer keeps the rows whose score is
 //! above `score_threshold` (they come first) and whose box is finite (the runtime's
 //! decoder drops a box that is not: a NaN in `reg`, an overflowing `exp`), and runs
