@@ -3,7 +3,7 @@
 //! `K = min(pre_nms_top_k, cells)`.
 //!
 //! The runtime's decoder (`pixor_runtime::Decoder`) is the definition: cells by
-//! descending score, ties by ascending cell index (made explicit: [`best_cells`]);
+//! descending score, ties by ascending cell index (made explicit, see `best_cells`);
 //! regression values de-normalized as `v · std + mean`; the centre the cell's
 //! reference point plus `(dx, dy)`; `yaw = atan2(sin, cos)`, built from `Atan` and
 //! `Where` (ONNX has no atan2); `w, l = exp`. The graph computes in float32 where the
