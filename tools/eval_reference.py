@@ -243,16 +243,12 @@ def kitti_statistics(f, ig, idet, overlaps, thresh):
     return tp, fp, scores
 
 
-def thresholds(scores, n_gt, n_sample):
+N_SAMPLE_PTS = 41
+
+
+def thresholds(scores, n_gt):
+    """getThresholds: one score per recall sample, the true positive nearest to it."""
     scores = sorted(scores, reverse=True)
-    if n_gt < n_sample:
-        out = []
-        for k in range(n_sample):
-            hits = [i for i in range(len(scores)) if (i + 1) * (n_sample - 1) >= k * n_gt]
-            if not hits:
-                break
-            out.append(scores[hits[0]])
-        return out
     out, current = [], 0.0
     for i, s in enumerate(scores):
         left = (i + 1) / n_gt
@@ -261,33 +257,33 @@ def thresholds(scores, n_gt, n_sample):
         if (right - current) < (current - left) and not last:
             continue
         out.append(s)
-        current += 1.0 / (n_sample - 1.0)
+        current += 1.0 / (N_SAMPLE_PTS - 1.0)
     return out
 
 
 def kitti_metric(frames):
+    """R11: every fourth of the 41 samples, over 11 (prclibo/kitti_eval); R40: 1..40 over 40."""
     overlaps = [[[iou(camera_box(d), camera_box(g)) for g in f["gt"]] for d in f["pred"]] for f in frames]
     result = {"r11": {}, "r40": {}}
     for difficulty in DIFFICULTIES:
         cleaned = [kitti_clean(f, difficulty) for f in frames]
         n_gt = sum(c[2] for c in cleaned)
-        for table, n_sample in [("r11", 11), ("r40", 41)]:
-            if n_gt == 0:
-                result[table][difficulty[0]] = None
-                continue
-            scores = [s for f, c, o in zip(frames, cleaned, overlaps) for s in kitti_statistics(f, c[0], c[1], o, None)[2]]
-            ts = thresholds(scores, n_gt, n_sample)[:n_sample]
-            precision = [0.0] * n_sample
-            for t, th in enumerate(ts):
-                tp = fp = 0
-                for f, c, o in zip(frames, cleaned, overlaps):
-                    a, b, _ = kitti_statistics(f, c[0], c[1], o, th)
-                    tp, fp = tp + a, fp + b
-                precision[t] = tp / (tp + fp) if tp + fp else 0.0
-            for t in range(len(ts)):
-                precision[t] = max(precision[t:])
-            ap = sum(precision) / 11.0 if n_sample == 11 else sum(precision[1:]) / 40.0
-            result[table][difficulty[0]] = ap
+        if n_gt == 0:
+            result["r11"][difficulty[0]] = result["r40"][difficulty[0]] = None
+            continue
+        scores = [s for f, c, o in zip(frames, cleaned, overlaps) for s in kitti_statistics(f, c[0], c[1], o, None)[2]]
+        ts = thresholds(scores, n_gt)[:N_SAMPLE_PTS]
+        precision = [0.0] * N_SAMPLE_PTS
+        for t, th in enumerate(ts):
+            tp = fp = 0
+            for f, c, o in zip(frames, cleaned, overlaps):
+                a, b, _ = kitti_statistics(f, c[0], c[1], o, th)
+                tp, fp = tp + a, fp + b
+            precision[t] = tp / (tp + fp) if tp + fp else 0.0
+        for t in range(len(ts)):
+            precision[t] = max(precision[t:])
+        result["r11"][difficulty[0]] = sum(precision[0::4]) / 11.0
+        result["r40"][difficulty[0]] = sum(precision[1:]) / 40.0
     return result
 
 

@@ -32,8 +32,7 @@ const DIFFICULTIES: [(&str, f64, i32, f64); 3] = [
 struct Expected {
     paper: Vec<Option<f64>>,
     r40: Vec<f64>,
-    /// `None` where 11 or more ground truths put R11 in the devkit's nearest-recall regime.
-    r11: Vec<Option<f64>>,
+    r11: Vec<f64>,
 }
 
 fn expected(found: impl Fn(usize) -> bool) -> Expected {
@@ -77,7 +76,7 @@ fn expected(found: impl Fn(usize) -> bool) -> Expected {
     for (n, _) in difficulties {
         assert!(
             (1..41).contains(&n),
-            "the shared frames give {n} ground truths; R40 below assumes 1..=40"
+            "the shared frames give {n} ground truths; R11 and R40 below assume 1..=40"
         );
     }
     Expected {
@@ -85,23 +84,17 @@ fn expected(found: impl Fn(usize) -> bool) -> Expected {
             .iter()
             .map(|&(n, f)| (n > 0).then(|| f as f64 / n as f64))
             .collect(),
-        // With precision 1, sample k/40 counts when the found fraction reaches it.
+        // The devkit's getThresholds with fewer than 41 ground truths: each of the f true
+        // positives takes one of the 41 recall samples, in order (nearest-recall steps of
+        // 1/n exceed the samples' 1/40), and precision is 1 there, 0 after. R40 counts
+        // samples 1..=40, R11 samples 0, 4, ..., 40.
         r40: difficulties
             .iter()
-            .map(|&(n, f)| ((40 * f) / n) as f64 / 40.0)
+            .map(|&(_, f)| f.saturating_sub(1) as f64 / 40.0)
             .collect(),
-        // Sample 0 counts too, once there is any true positive.
         r11: difficulties
             .iter()
-            .map(|&(n, f)| {
-                (n < 11).then(|| {
-                    if f == 0 {
-                        0.0
-                    } else {
-                        ((10 * f) / n + 1) as f64 / 11.0
-                    }
-                })
-            })
+            .map(|&(_, f)| f.div_ceil(4) as f64 / 11.0)
             .collect(),
     }
 }
@@ -128,18 +121,17 @@ fn check(report: &Value, want: &Expected, with_kitti: bool, what: &str) {
             "{what}: R40 {difficulty} = {r40}, expected {}",
             want.r40[k]
         );
-        if let Some(r11_expected) = want.r11[k] {
-            let r11 = report["kitti_bev"]["r11"][difficulty].as_f64().unwrap();
-            assert!(
-                (r11 - r11_expected).abs() < AP_TOLERANCE,
-                "{what}: R11 {difficulty} = {r11}, expected {r11_expected}"
-            );
-        }
+        let r11 = report["kitti_bev"]["r11"][difficulty].as_f64().unwrap();
+        assert!(
+            (r11 - want.r11[k]).abs() < AP_TOLERANCE,
+            "{what}: R11 {difficulty} = {r11}, expected {}",
+            want.r11[k]
+        );
     }
 }
 
 #[test]
-fn perfect_predictions_score_one() {
+fn perfect_predictions_score_one_on_the_papers_metric() {
     let dir = tempfile::tempdir().unwrap();
     for (format, sub) in [(Format::Kitti, "kitti"), (Format::Json, "json")] {
         let pred = dir.path().join(sub);
@@ -147,6 +139,8 @@ fn perfect_predictions_score_one() {
         let (_, report) = eval(&pred, &[]);
         let want = expected(|_| true);
         assert!(want.paper.iter().flatten().all(|&ap| ap == 1.0));
+        // KITTI's figures of a perfect set this small are below 1 (the devkit's rule).
+        assert!(want.r40.iter().all(|&ap| ap < 1.0));
         check(&report, &want, format == Format::Kitti, sub);
         for (bin, ..) in BINS {
             if let Some(avg) = report["ap_avg"][bin].as_f64() {
@@ -154,17 +148,6 @@ fn perfect_predictions_score_one() {
                     (avg - 1.0).abs() < AP_TOLERANCE,
                     "{sub}: AP_avg {bin} = {avg}"
                 );
-            }
-        }
-        if format == Format::Kitti {
-            for table in ["r11", "r40"] {
-                for difficulty in ["easy", "moderate", "hard"] {
-                    assert_eq!(
-                        report["kitti_bev"][table][difficulty].as_f64(),
-                        Some(1.0),
-                        "{table} {difficulty}"
-                    );
-                }
             }
         }
     }
@@ -299,4 +282,56 @@ fn bad_inputs_are_one_line_errors_naming_the_file() {
         &run(&dir.path().join("nowhere"), &kitti.join("label_2")),
         &["nowhere", "--pred"],
     );
+}
+
+/// KITTI's devkit on `kitti-extra/devkit-check/pred` (that folder's README.md: its C++
+/// evaluator built with Boost, run on these files), in percent: R11 then R40, easy to hard.
+const DEVKIT_CHECK: [f64; 6] = [
+    20.247934, 37.365431, 44.787755, 14.715909, 35.139957, 42.890045,
+];
+/// The devkit prints six decimals; `pixor eval` must agree to four.
+const DEVKIT_TOLERANCE_PERCENT: f64 = 1e-4;
+
+#[test]
+fn the_devkit_check_set_gives_the_devkits_numbers() {
+    let extra = pixor_testkit::kitti_extra_dir();
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("eval.json");
+    let mut args: Vec<std::ffi::OsString> = vec!["eval".into()];
+    for (flag, path) in [
+        ("--pred", "devkit-check/pred"),
+        ("--gt", "label_2"),
+        ("--calib", "calib"),
+        ("--image-sizes", "image_2_sizes.csv"),
+    ] {
+        args.push(flag.into());
+        args.push(extra.join(path).into());
+    }
+    args.push("--json".into());
+    args.push(json.clone().into());
+    let out = pixor(&args);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for (t, (key, row)) in [("r11", "AP R11"), ("r40", "AP R40")].iter().enumerate() {
+        let printed: Vec<&str> = table
+            .lines()
+            .find_map(|l| l.strip_prefix(row))
+            .unwrap_or_else(|| panic!("no {row} row in\n{table}"))
+            .split_whitespace()
+            .collect();
+        for (k, (difficulty, ..)) in DIFFICULTIES.iter().enumerate() {
+            let devkit = DEVKIT_CHECK[3 * t + k];
+            let ours = 100.0 * report["kitti_bev"][key][difficulty].as_f64().unwrap();
+            assert!(
+                (ours - devkit).abs() < DEVKIT_TOLERANCE_PERCENT,
+                "{row} {difficulty}: pixor {ours}, devkit {devkit}"
+            );
+            assert_eq!(printed[k], format!("{devkit:.2}"), "{row} {difficulty}");
+        }
+    }
 }

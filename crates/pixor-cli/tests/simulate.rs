@@ -232,12 +232,22 @@ fn simulated_frames_are_read_by_kitti_detect_render_and_eval() {
     }
     let report = eval(&sim, &pred);
     assert_all_ap(&report, 1.0, "labels as results");
-    for table in ["r11", "r40"] {
-        for difficulty in ["easy", "moderate", "hard"] {
+    // KITTI's devkit: each of the n true positives serves one of its 41 recall samples,
+    // so a perfect set of n < 41 counted cars scores (n - 1)/40 (R40) and ceil(n/4)/11
+    // (R11, every fourth sample), and 1 from 41 on.
+    for difficulty in ["easy", "moderate", "hard"] {
+        let n = report["kitti_bev"]["ground_truth"][difficulty]
+            .as_u64()
+            .unwrap() as usize;
+        let perfect = [
+            ("r11", n.min(41).div_ceil(4) as f64 / 11.0),
+            ("r40", n.min(41).saturating_sub(1) as f64 / 40.0),
+        ];
+        for (table, expected) in perfect {
             if let Some(ap) = report["kitti_bev"][table][difficulty].as_f64() {
                 assert!(
-                    (ap - 1.0).abs() < AP_TOLERANCE,
-                    "{table} {difficulty} = {ap}"
+                    (ap - expected).abs() < AP_TOLERANCE,
+                    "{table} {difficulty} = {ap}, expected {expected} ({n} cars)"
                 );
             }
         }

@@ -77,18 +77,18 @@ pub fn monotone_precision(precision: &[f64]) -> Vec<f64> {
     out
 }
 
-/// KITTI's 11-point AP from the precision at the 11 sampled recall points 0, 0.1, ..., 1
-/// (the devkit's `N_SAMPLE_PTS = 11`): their mean.
+/// KITTI's 11-point AP as its devkit computes it: from the precision at the 41 recall
+/// samples 0, 1/40, ..., 1, the mean of every fourth (recall 0, 0.1, ..., 1).
 ///
-/// Debug builds panic unless there are exactly 11 samples; release builds divide the sum
-/// of whatever is given by 11.
+/// Debug builds panic unless there are exactly 41 samples; release builds sum every
+/// fourth of whatever is given and divide by 11.
 pub fn kitti_ap_r11(precision_at_samples: &[f64]) -> f64 {
-    debug_assert_eq!(precision_at_samples.len(), 11);
-    precision_at_samples.iter().sum::<f64>() / 11.0
+    debug_assert_eq!(precision_at_samples.len(), 41);
+    precision_at_samples.iter().step_by(4).sum::<f64>() / 11.0
 }
 
-/// KITTI's 40-point AP (Simonelli et al., ICCV 2019) from the precision at the 41 sampled
-/// recall points 0, 1/40, ..., 1: the mean of all but the one at recall 0.
+/// KITTI's 40-point AP (Simonelli et al., ICCV 2019) from the precision at the same 41
+/// recall samples: the mean of all but the one at recall 0.
 ///
 /// Debug builds panic unless there are exactly 41 samples; release builds divide the sum
 /// of all but the first by 40, and panic on an empty slice.
@@ -153,11 +153,15 @@ mod tests {
 
     #[test]
     fn kitti_samplings_of_a_hand_built_envelope() {
-        // Precision 1 up to recall 0.5, then 0.5 up to recall 1 (sampled at 11 and 41
-        // points, as the devkit fills them): R11 = (6*1 + 5*0.5)/11, R40 = (20*1 + 20*0.5)/40.
-        let r11: Vec<f64> = (0..11).map(|i| if i <= 5 { 1.0 } else { 0.5 }).collect();
+        // Precision 1 up to recall 0.5, then 0.5 up to recall 1, at the devkit's 41
+        // samples: R11 takes recall 0, 0.1, ..., 1: (6*1 + 5*0.5)/11; R40 = (20*1 + 20*0.5)/40.
         let r41: Vec<f64> = (0..41).map(|i| if i <= 20 { 1.0 } else { 0.5 }).collect();
-        assert!((kitti_ap_r11(&r11) - 8.5 / 11.0).abs() < EXACT);
+        assert!((kitti_ap_r11(&r41) - 8.5 / 11.0).abs() < EXACT);
         assert!((kitti_ap_r40(&r41) - 0.75).abs() < EXACT);
+        // Only every fourth sample counts for R11.
+        let odd: Vec<f64> = (0..41)
+            .map(|i| if i % 4 == 0 { 0.0 } else { 1.0 })
+            .collect();
+        assert_eq!(kitti_ap_r11(&odd), 0.0);
     }
 }

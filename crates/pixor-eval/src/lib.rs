@@ -43,36 +43,70 @@
 //! - AP is the area under the precision envelope over all recall steps; equal scores are
 //!   one operating point. A bin with no ground truth has no AP (`null`).
 //!
+//! How it differs from KITTI's (below), which has an external evaluator where this one has
+//! none: the LiDAR frame and distance bins instead of difficulties (no occlusion,
+//! truncation or image-height filter: every Car in the ROI and the image counts);
+//! detection-driven greedy matching by score, where KITTI's is ground-truth driven (the
+//! highest score for recall, the greatest overlap for precision); Van, Truck and Tram all
+//! absorb detections (KITTI: Van only); DontCare applies through the image overlap
+//! (KITTI's BEV metric: never); and the area under the whole envelope, every recall step,
+//! where KITTI samples 41 recall points with one true positive each, so small sets are not
+//! floored.
+//!
 //! # KITTI's official BEV AP ([`evaluate_kitti`])
 //!
-//! A port of the devkit's `evaluate_object.cpp` for Car in the camera frame's x–z plane:
-//! the same cleaning (min height 40/25/25 px, occlusion 0/1/2, truncation 0.15/0.3/0.5,
-//! Van ignored, other classes not evaluated), the same ground-truth-driven assignment,
-//! score thresholds from `getThresholds`, the precision envelope, R11 with 11 sample
-//! points (`N_SAMPLE_PTS = 11`, the original devkit) and R40 with 41 (points 1..40). A
-//! JSON detection is evaluated through the label `pixor detect --format kitti` would write
-//! (3D box on the car prior, image box projected); a KITTI file's own image box is used
-//! as is. As in the devkit, only Van is a neighbour class: a detection on a Truck or Tram
-//! is a false positive here, unlike in the paper's metric. Where the C++ devkit and its
-//! Python port (`kitti_object_eval_python`) differ we follow the C++: a ground truth is
-//! too small when its height is below the minimum (the port: at most), and a detection's
-//! height is truncated to whole pixels (the port keeps it fractional).
-//! Differences from the devkit:
-//! - DontCare: the devkit's BEV metric measures detection–DontCare overlap with the
-//!   DontCare's degenerate ground box, which is always 0, so DontCare has no effect; we
-//!   reproduce that by default, and [`KittiOptions::dontcare_image_overlap`] applies the
-//!   devkit's 2D-metric rule instead.
-//! - Recall sampling with fewer counted ground truths than samples (41 for R40, 11 for
-//!   R11): the devkit's `getThresholds` then under-reports even perfect detections, so each
-//!   sample takes the first true positive reaching its recall (see `get_thresholds`);
-//!   from that many ground truths on (any real split) it is the devkit's rule verbatim.
-//! - Frames are those of the ground-truth folder (the devkit's offline tools evaluate those
-//!   with a result file); a class with no detections gets AP 0 rather than no output;
-//!   no counted ground truth gives `None` rather than 0.
-//! - IoU is exact in f64 (the devkit uses Boost.Geometry; the Python ports a rotated-IoU
-//!   kernel), so overlaps that tie 0.7 to ~1e-12 may fall differently.
-//! - OpenPCDet's R11 samples the 41-point thresholds at every fourth point; ours follows
-//!   the devkit's 11-point run, which can differ in the last digits.
+//! KITTI's object devkit, `evaluate_object_3d_offline.cpp` as kept in prclibo/kitti_eval
+//! (<https://github.com/prclibo/kitti_eval>), for Car in the camera frame's x–z plane,
+//! function by function (`cleanData`, `computeStatistics`, `getThresholds`,
+//! `eval_class`); the tests hold it to the devkit's own output on committed fixture sets
+//! (`tests/devkit/`, made by `tools/kitti_devkit/make_fixtures.sh`) to four decimals of a
+//! percent. The definition, per difficulty:
+//! - **Cleaning.** Easy / Moderate / Hard: a Car label counts when its occlusion is at
+//!   most 0/1/2, its truncation at most 0.15/0.3/0.5 and its image box at least
+//!   40/25/25 px high (`y2 - y1`, fractional); a Car that misses a limit, and every Van,
+//!   is ignored (it may absorb a detection, which is then neither true nor false); other
+//!   labels play no part. A detection is ignored when its image box height, truncated to
+//!   whole pixels (`int32_t`), is below the minimum, whatever its class; otherwise only
+//!   `Car` detections (any letter case) are evaluated.
+//! - **Recall pass.** Each not-ignored ground truth, in file order, takes the unassigned
+//!   evaluated detection of highest score (first in file order on ties) among those whose
+//!   BEV IoU exceeds 0.7; the scores of the pairs where both count are the true positives.
+//! - **Thresholds** (`getThresholds`): those scores, highest first, each taken when its
+//!   recall `(i+1)/n_gt` is nearer the next of the 41 recall samples 0, 1/40, ..., 1 than
+//!   the following one's (the last always); each taken score moves on by one sample. So one
+//!   true positive serves one sample at most: with fewer true positives than 41 the later
+//!   samples get no threshold, and a set of few cars scores low even when perfect (4 of 4
+//!   found: R40 = 3/40, R11 = 1/11). That is KITTI's definition, kept here for any number
+//!   of ground truths; the paper's metric above has no such floor.
+//! - **Precision pass**, per threshold: detections scoring below it are dropped; each
+//!   ground truth takes the overlapping detection of greatest IoU, preferring a counted
+//!   one to an ignored one; true positives, and false positives (evaluated detections left
+//!   unassigned), summed over all frames; precision `tp / (tp + fp)`, then each sample
+//!   the maximum of itself and every later one, 0 where no threshold was taken.
+//! - **AP.** R11: the mean of every fourth of the 41 samples (recall 0, 0.1, ..., 1;
+//!   `N_SAMPLE_PTS = 41`, summed `i += 4`, `/ 11`). R40 (KITTI's 2019 update, Simonelli
+//!   et al.): the mean of samples 1..40.
+//! - **DontCare.** The devkit measures detection–DontCare overlap with the DontCare's
+//!   ground box (size -1 at -1000 m), which is always 0 in its BEV metric, so DontCare
+//!   changes nothing; [`KittiOptions::dontcare_image_overlap`] applies its 2D metric's
+//!   image-box rule instead (then the numbers are not KITTI's).
+//!
+//! A JSON detection is evaluated through the label `pixor detect --format kitti` would
+//! write (3D box on the car prior, image box projected); a KITTI file's own image box is
+//! used as is. Where the devkit and its Python port (`kitti_object_eval_python`) differ
+//! this follows the devkit (strict minimum height, truncated detection height).
+//! Where `pixor eval` leaves the devkit, and why:
+//! - Frames are those of the ground-truth folder, a frame without a prediction file
+//!   counting as no detections (and listed); the devkit's offline evaluator takes the
+//!   frames that have a result file. Give both the same split.
+//! - No counted ground truth gives `None` (printed `-`) where the devkit prints 0; a class
+//!   with no detection at all gets AP 0 where the devkit prints nothing.
+//! - A result line without a score is an error naming the file; the devkit skips it.
+//! - IoU is exact in f64 (the devkit uses Boost.Geometry), so overlaps that tie 0.7 to
+//!   ~1e-12 may fall differently; the devkit's sums are in float (about 1e-6 of a point;
+//!   the reference numbers were made with them in double).
+//! - Precision 0/0 (a threshold's detection taken by an ignored ground truth, nothing else
+//!   counted) is NaN in the devkit, 0 here.
 
 #![deny(missing_docs)]
 

@@ -67,9 +67,10 @@ impl<T: Copy> PerDifficulty<T> {
 /// KITTI's official BEV AP for Car at IoU 0.7, as [`crate::KittiResult`] gives it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct KittiBevReport {
-    /// AP over 11 recall points; `None` where no ground truth counts.
+    /// R11: the mean of every fourth of the devkit's 41 recall samples; `None` where no
+    /// ground truth counts.
     pub r11: PerDifficulty<Option<f64>>,
-    /// AP over 40 recall points; `None` where no ground truth counts.
+    /// R40: the mean of samples 1..40 of the 41; `None` where no ground truth counts.
     pub r40: PerDifficulty<Option<f64>>,
     /// Ground truths counted for recall at each difficulty.
     pub ground_truth: PerDifficulty<usize>,

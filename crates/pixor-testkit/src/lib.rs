@@ -30,6 +30,15 @@ pub fn kitti_dir() -> PathBuf {
     }
 }
 
+/// `../shared/data/kitti-extra` beside the workspace (25 more real frames, and the
+/// devkit's numbers for one prediction set of them), or `PIXOR_KITTI_EXTRA_DIR`.
+pub fn kitti_extra_dir() -> PathBuf {
+    match std::env::var_os("PIXOR_KITTI_EXTRA_DIR") {
+        Some(dir) => PathBuf::from(dir),
+        None => workspace_root().join("../shared/data/kitti-extra"),
+    }
+}
+
 /// `../shared/reference` beside the workspace.
 pub fn shared_reference_dir() -> PathBuf {
     workspace_root().join("../shared/reference")

@@ -81,7 +81,7 @@ fn compute_statistics(
             continue;
         }
         let mut det_idx = None;
-        let mut best_score = f64::NEG_INFINITY;
+        let mut best_score = NO_DETECTION;
         let mut max_overlap = 0.0;
         let mut assigned_ignored_det = false;
         // Detections ascending, each overlapping more than MIN_OVERLAP: the devkit's loop
@@ -126,54 +126,47 @@ fn compute_statistics(
     stat
 }
 
-/// The score thresholds at which precision is sampled, one per recall sample point
-/// `k / (n_sample - 1)`, highest score first.
+/// The devkit's number of recall sample points (`N_SAMPLE_PTS`): recall 0, 1/40, ..., 1.
+pub(crate) const N_SAMPLE_PTS: usize = 41;
+
+/// The devkit's `NO_DETECTION`: the score a ground truth's recall-pass candidate must beat.
+const NO_DETECTION: f64 = -10_000_000.0;
+
+/// `getThresholds`, verbatim: the scores of the true positives, highest first, each
+/// taken when its recall is the nearest to the next of the [`N_SAMPLE_PTS`] recall
+/// samples (the last one always).
 ///
-/// From `n_gt >= n_sample` on this is the devkit's `getThresholds` verbatim: each sample
-/// takes the next true positive whose recall is nearest to it. With fewer ground truths
-/// than samples that rule runs out of true positives before the samples (4 perfect
-/// detections would give R40 = 3/40), so there each sample takes the first true positive
-/// whose recall reaches it (one may serve several samples) and sampling stops past the
-/// highest recall: the interpolated AP the devkit approximates.
-pub(crate) fn get_thresholds(scores: &mut [f64], n_gt: usize, n_sample: usize) -> Vec<f64> {
+/// Each taken score moves on by one sample, so one true positive serves one sample at
+/// most: with fewer true positives than samples the later samples get no threshold and
+/// their precision stays 0 (4 perfect detections of 4 cars give R40 = 3/40). KITTI's
+/// figures are defined so, and this follows them; the paper's metric ([`crate::paper`])
+/// is the one without that floor.
+pub(crate) fn get_thresholds(scores: &mut [f64], n_gt: usize) -> Vec<f64> {
     scores.sort_by(|a, b| b.total_cmp(a));
-    if n_gt < n_sample {
-        let steps = n_sample - 1;
-        // Integer comparisons: recall (i + 1) / n_gt reaches sample k / steps.
-        return (0..n_sample)
-            .map_while(|k| {
-                (0..scores.len())
-                    .find(|&i| (i + 1) * steps >= k * n_gt)
-                    .map(|i| scores[i])
-            })
-            .collect();
-    }
+    let n_gt = n_gt as f64;
     let mut thresholds = Vec::new();
     let mut current_recall = 0.0;
     for i in 0..scores.len() {
-        let l_recall = (i + 1) as f64 / n_gt as f64;
+        let l_recall = (i + 1) as f64 / n_gt;
         let last = i + 1 == scores.len();
         let r_recall = if last {
             l_recall
         } else {
-            (i + 2) as f64 / n_gt as f64
+            (i + 2) as f64 / n_gt
         };
         if (r_recall - current_recall) < (current_recall - l_recall) && !last {
             continue;
         }
         thresholds.push(scores[i]);
-        current_recall += 1.0 / (n_sample as f64 - 1.0);
+        current_recall += 1.0 / (N_SAMPLE_PTS as f64 - 1.0);
     }
     thresholds
 }
 
-/// `eval_class`: precision at `n_sample` recall points (the envelope, zero past the
-/// highest recall reached) and the number of counted ground truths.
-pub(super) fn eval_class(
-    frames: &[KittiFrame],
-    difficulty: Difficulty,
-    n_sample: usize,
-) -> (Vec<f64>, usize) {
+/// `eval_class`: precision at the [`N_SAMPLE_PTS`] recall samples (each the maximum of
+/// itself and all later ones; 0 where no threshold was taken) and the number of counted
+/// ground truths.
+pub(super) fn eval_class(frames: &[KittiFrame], difficulty: Difficulty) -> (Vec<f64>, usize) {
     let mut n_gt = 0;
     let mut scores = Vec::new();
     let mut cleaned = Vec::with_capacity(frames.len());
@@ -183,23 +176,27 @@ pub(super) fn eval_class(
         scores.extend(compute_statistics(frame, &ignored_gt, &ignored_det, None).scores);
         cleaned.push((ignored_gt, ignored_det));
     }
-    let thresholds = get_thresholds(&mut scores, n_gt, n_sample);
-    let mut precision = vec![0.0; n_sample];
-    for (t, &threshold) in thresholds.iter().enumerate().take(n_sample) {
+    let thresholds = get_thresholds(&mut scores, n_gt);
+    let mut precision = vec![0.0; N_SAMPLE_PTS];
+    // The devkit writes past its 41 entries if more thresholds were taken (only float
+    // rounding of the recall steps could do that); those are dropped here.
+    for (t, &threshold) in thresholds.iter().enumerate().take(N_SAMPLE_PTS) {
         let (mut tp, mut fp) = (0, 0);
         for (frame, (ignored_gt, ignored_det)) in frames.iter().zip(&cleaned) {
             let stat = compute_statistics(frame, ignored_gt, ignored_det, Some(threshold));
             tp += stat.tp;
             fp += stat.fp;
         }
-        // The devkit divides unguarded; no detection at all can only mean precision 0 here.
+        // The devkit divides unguarded: 0/0 (the threshold's detection taken by an
+        // ignored ground truth in this pass, and nothing else counted) is NaN there and
+        // turns its AP into nan; it is precision 0 here.
         precision[t] = if tp + fp == 0 {
             0.0
         } else {
             tp as f64 / (tp + fp) as f64
         };
     }
-    for t in (0..thresholds.len().min(n_sample).saturating_sub(1)).rev() {
+    for t in (0..thresholds.len().min(N_SAMPLE_PTS).saturating_sub(1)).rev() {
         precision[t] = precision[t].max(precision[t + 1]);
     }
     (precision, n_gt)

@@ -15,7 +15,7 @@ mod devkit;
 
 use devkit::eval_class;
 #[cfg(test)]
-pub(crate) use devkit::get_thresholds;
+pub(crate) use devkit::{get_thresholds, N_SAMPLE_PTS};
 
 /// The devkit's difficulty levels, in its order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,8 +114,8 @@ struct KittiFrame<'a> {
 /// The only error is [`EvalError::Invalid`], when more than 2^25 detection–ground truth
 /// pairs over all frames overlap by IoU above [`MIN_OVERLAP`] (boxes stacked by the
 /// thousand): the pairs are kept in memory, so their number is bounded. Each difficulty
-/// runs the devkit's assignment over all frames twice for recall and once per sampled
-/// threshold (up to 11 + 41 times), each run reading only those pairs.
+/// runs the devkit's assignment over all frames once for recall and once per sampled
+/// threshold (up to 41 times), each run reading only those pairs.
 pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiResult, EvalError> {
     let mut budget = PairBudget::new();
     let prepared: Vec<KittiFrame> = frames
@@ -128,12 +128,11 @@ pub fn evaluate_kitti(frames: &[Frame], options: &KittiOptions) -> Result<KittiR
         ground_truth: [0; 3],
     };
     for (k, difficulty) in Difficulty::ALL.into_iter().enumerate() {
-        let (precision_11, n_gt) = eval_class(&prepared, difficulty, 11);
-        let (precision_41, _) = eval_class(&prepared, difficulty, 41);
+        let (precision, n_gt) = eval_class(&prepared, difficulty);
         result.ground_truth[k] = n_gt;
         if n_gt > 0 {
-            result.r11[k] = Some(kitti_ap_r11(&precision_11));
-            result.r40[k] = Some(kitti_ap_r40(&precision_41));
+            result.r11[k] = Some(kitti_ap_r11(&precision));
+            result.r40[k] = Some(kitti_ap_r40(&precision));
         }
     }
     Ok(result)
