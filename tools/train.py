@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Trains the PIXOR network that `pixor export` builds, from scratch, on KITTI-format scenes.
+"""Trains the PIXOR network that `pixor export` builds, from scratch or from a model, on KITTI-format scenes.
 
 One architecture definition: the graph is exported by the Rust builder from a profile,
 converted to torch by onnx2torch, trained, and its weights written back under the ONNX
@@ -10,6 +10,13 @@ ignore band around each car, targets normalized by training-set statistics, rota
 within +-5 degrees about z and flips across the x axis.
 
     tools/train.py --profile models/pixor-sim.toml --data DIR --out RUN --steps 8000
+    tools/train.py --profile models/pixor-sim.toml --init models/pixor-sim.onnx \
+        --data KITTI_DIR --out RUN --steps 2000 --lr 2e-4
+
+With --init the run starts from that model's weights and keeps its regression statistics
+(its `pixor.config`), so the pretrained head's scale stays valid: fine-tuning, e.g. the
+default model on real KITTI frames. The model must be a plain export of --profile (the
+graph `pixor export --config` writes, BatchNorms not folded).
 
 RUN receives init.onnx, target_stats.json, checkpoint.pt (every --checkpoint-every
 steps; rerun with --resume to continue), losses.csv, loss.png, weights.safetensors and,
@@ -19,12 +26,14 @@ at the end, model.onnx. Needs tools/requirements-train.txt (not CI's venv).
 import argparse
 import json
 import math
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import onnx
 import torch
 from tqdm import tqdm
 
@@ -43,6 +52,7 @@ def parse_args():
     p.add_argument("--profile", required=True, help="architecture profile TOML (models/)")
     p.add_argument("--data", required=True, help="KITTI-format folder (pixor simulate --out)")
     p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--init", help="start from this model's weights and regression statistics (a plain export of --profile)")
     p.add_argument("--steps", type=int, default=8000)
     p.add_argument("--batch", type=int, default=2)
     p.add_argument("--lr", type=float, default=1e-3)
@@ -63,6 +73,21 @@ def run_pixor(args, *cli):
     result = subprocess.run([args.pixor, *cli], capture_output=True, text=True)
     if result.returncode != 0:
         raise SystemExit(f"train: pixor {' '.join(cli)} failed: {result.stderr.strip()}")
+
+
+def check_init(args, fresh_export):
+    """--init must have exactly the parameters of a fresh export of --profile."""
+    def shapes(path):
+        model = onnx.load(str(path))
+        return {i.name: tuple(i.dims) for i in model.graph.initializer}
+
+    try:
+        wanted, given = shapes(fresh_export), shapes(args.init)
+    except Exception as e:  # onnx raises its own types for unreadable files
+        raise SystemExit(f"train: --init {args.init}: cannot read it as ONNX: {e}")
+    if wanted != given:
+        differ = sorted(set(wanted.items()) ^ set(given.items()))[:3]
+        raise SystemExit(f"train: --init {args.init}: not a plain export of {args.profile} (first differences: {differ})")
 
 
 def target_statistics(maker, data, frame_list, count):
@@ -105,6 +130,9 @@ def main():
     init_onnx, stats_path, ckpt_path = out / "init.onnx", out / "target_stats.json", out / "checkpoint.pt"
     if not args.resume or not init_onnx.exists():
         run_pixor(args, "export", "--config", args.profile, "--seed", str(args.seed), "--out", str(init_onnx))
+        if args.init:
+            check_init(args, init_onnx)
+            shutil.copyfile(args.init, init_onnx)
 
     graph = TrainableGraph(init_onnx)
     maker = frames.SampleMaker(graph.config, args.ignore_scale)
@@ -112,6 +140,10 @@ def main():
 
     if args.resume and stats_path.exists():
         stats = json.loads(stats_path.read_text())
+    elif args.init:
+        stats = {"target_mean": graph.config["target_mean"], "target_std": graph.config["target_std"],
+                 "from": str(args.init)}
+        stats_path.write_text(json.dumps(stats, indent=2) + "\n")
     else:
         mean, std, cells = target_statistics(maker, args.data, frame_list, args.stats_frames)
         stats = {"target_mean": mean.tolist(), "target_std": std.tolist(), "positive_cells": int(cells)}
@@ -128,7 +160,7 @@ def main():
         module.load_state_dict(state["module"])
         optimizer.load_state_dict(state["optimizer"])
         start = state["step"]
-    else:
+    elif not args.init:
         graph.set_score_prior(SCORE_PRIOR)
     log = checkpoint.LossLog(out / "losses.csv", start)
     (out / "run.json").write_text(json.dumps({**vars(args), "frames": len(frame_list)}, indent=2) + "\n")
