@@ -277,7 +277,11 @@ class Accumulator:
 
 def measure(folder, limit):
     acc = Accumulator()
-    names = sorted(n[:-4] for n in os.listdir(os.path.join(folder, "velodyne")) if n.endswith(".bin"))
+    velodyne = os.path.join(folder, "velodyne")
+    try:
+        names = sorted(n[:-4] for n in os.listdir(velodyne) if n.endswith(".bin"))
+    except OSError as e:
+        sys.exit(f"{velodyne}: cannot list this folder: {e.strerror}")
     if limit:
         names = names[:limit]
     if not names:
