@@ -155,6 +155,8 @@ class Accumulator:
         dist3 = np.linalg.norm(points[:, :3], axis=1)
         el = np.degrees(np.arctan2(points[:, 2], rng))
         n_rings = int(ring.max()) + 1
+        same_ring = ring[1:] == ring[:-1]
+        gaps = np.diff(az)
         if n_rings == 64:
             self.ring_sweeps += 1
             for r in range(64):
@@ -162,13 +164,10 @@ class Accumulator:
                 self.ring_returns[r] += sel.sum()
                 self.ring_elev[r].extend(el[sel & (rng > 10.0)].tolist())
                 self.ring_elev_near[r].extend(el[sel & (rng > 4.0)].tolist())
-            same_ring = ring[1:] == ring[:-1]
-            gaps = np.diff(az)[same_ring]
-            self.steps.append(float(np.median(gaps[(gaps > 0) & (gaps < 1.0)])))
+            inside = gaps[same_ring]
+            self.steps.append(float(np.median(inside[(inside > 0) & (inside < 1.0)])))
         # ray-drop along rings, by the range of the surface the gap lies on
         step = np.median(self.steps) if self.steps else 0.18
-        same_ring = ring[1:] == ring[:-1]
-        gaps = np.diff(az)
         missing = np.rint(gaps / step).astype(np.int64) - 1
         r0, r1 = dist3[:-1], dist3[1:]
         same_surface = same_ring & (np.abs(r0 - r1) < 0.05 * (r0 + r1) / 2) & (missing >= 0) & (missing < 50)
